@@ -1,0 +1,1 @@
+"""emoface.client: the reference client (decoder session, face model, renderers, browser player)."""
