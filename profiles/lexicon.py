@@ -1,0 +1,349 @@
+"""The emotion lexicon: words with activation, evaluation and wheel angle (Table 6), and their families.
+
+The paper's a priori knowledge about an emotion word (Sec. 4) is Whissell's
+*activation* and *evaluation* and Plutchik's *angle* on the emotion wheel,
+Table 6. A word either belongs to an archetype's family (Sec. 4.1: "the
+emotion group fear also contains worry and terror"; Sec. 6.1: afraid,
+terrified and worried are fear, "whose modeling base is the term afraid") or
+lies between two archetypes on the wheel (Sec. 4.2).
+
+Each archetype has one *base word*, the term whose activation is a_A and whose
+angle is the archetype's place on the wheel: afraid (fear), sad (sadness),
+angry (anger), joyful (joy), disgusted (disgust), surprised (surprise). Only
+these six are archetypes on the wheel; every other word, in a family or not,
+is intermediate.
+
+:class:`Lexicon` starts from Table 6 (``profiles.tables.table6``) and takes
+more words at run time (:meth:`Lexicon.add`) or from the text of a lexicon
+file (:meth:`Lexicon.load_text`, CSV or JSON). This module opens no files:
+the caller reads the file and passes its text.
+
+Lookup forgives case and surrounding (and repeated inner) spaces. An unknown
+word raises :class:`UnknownWordError` (a :class:`LookupError`) listing the
+close matches; a known word without activation (Table 6's "accepting" has an
+angle only) can still flank nothing, since it is no archetype, and cannot be
+synthesised: callers that need the activation use :meth:`Lexicon.activation`,
+which raises :class:`NotSynthesisableError`.
+"""
+
+from __future__ import annotations
+
+import csv
+import difflib
+import io
+import json
+import math
+from collections.abc import Iterable, Iterator, Mapping
+
+from profiles.profile import EMOTIONS
+from profiles.tables import WordEntry, table6
+
+#: The archetype -> its base word (Table 6, Sec. 6.1).
+BASE_WORDS: Mapping[str, str] = {
+    "fear": "afraid",
+    "sadness": "sad",
+    "anger": "angry",
+    "joy": "joyful",
+    "disgust": "disgusted",
+    "surprise": "surprised",
+}
+
+#: Columns of a lexicon file, in order; ``family`` may be left out.
+COLUMNS = ("word", "activation", "evaluation", "angle", "family")
+
+
+class LexiconError(ValueError):
+    """A lexicon entry or lexicon file that cannot be used, saying what is accepted."""
+
+
+class UnknownWordError(LexiconError, LookupError):
+    """A word that is not in the lexicon; ``suggestions`` holds the close matches."""
+
+    def __init__(self, word: str, suggestions: Iterable[str], known: int, sample: Iterable[str] = ()) -> None:
+        self.word = word
+        self.suggestions = tuple(suggestions)
+        if self.suggestions:
+            hint = "did you mean " + " or ".join(repr(s) for s in self.suggestions) + "?"
+        else:
+            sample = list(sample)
+            hint = f"known words: {', '.join(sample)}" if sample else "the lexicon is empty"
+        super().__init__(f"unknown emotion word {word!r}; {hint} ({known} words known; add words with a lexicon file of word, activation, evaluation, angle, family)")
+
+
+class NotSynthesisableError(LexiconError):
+    """A known word that lacks what synthesis needs (its activation, or its angle for a word between archetypes)."""
+
+
+def normalize_word(text: str) -> str:
+    """The lookup form of a word: surrounding spaces dropped, inner runs of spaces made one, lower case."""
+    if not isinstance(text, str):
+        raise LexiconError(f"an emotion word must be text, got {type(text).__name__}")
+    return " ".join(text.split()).casefold()
+
+
+def _number(value: object, what: str, where: str, *, positive: bool = False) -> float | None:
+    if value is None or (isinstance(value, str) and not value.strip()):
+        return None
+    if isinstance(value, bool):
+        raise LexiconError(f"{where}: {what} must be a number, got {value!r}")
+    try:
+        x = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise LexiconError(f"{where}: {what} {value!r} is not a number") from None
+    if not math.isfinite(x):
+        raise LexiconError(f"{where}: {what} {value!r} is not finite")
+    if positive and x <= 0:
+        raise LexiconError(f"{where}: {what} must be > 0 (Whissell's scale runs 1..7), got {x:g}")
+    return x
+
+
+def _family(value: object, where: str) -> str | None:
+    if value is None or (isinstance(value, str) and not value.strip()):
+        return None
+    if not isinstance(value, str):
+        raise LexiconError(f"{where}: family must be text, got {value!r}")
+    name = normalize_word(value)
+    if name in EMOTIONS:
+        return name
+    for emotion, base in BASE_WORDS.items():
+        if name == base:
+            return emotion
+    raise LexiconError(f"{where}: unknown family {value!r}; use an archetype ({', '.join(EMOTIONS)}) or its base word ({', '.join(BASE_WORDS.values())}), or leave it empty")
+
+
+class Lexicon:
+    """Emotion words -> :class:`~profiles.tables.WordEntry`, starting from Table 6.
+
+    ``Lexicon()`` is a fresh, independent copy of Table 6 with its families;
+    ``Lexicon(entries)`` holds exactly ``entries`` (which must include the six
+    base words for anything to be derived from it).
+    """
+
+    def __init__(self, entries: Iterable[WordEntry] | None = None) -> None:
+        self._words: dict[str, WordEntry] = {}
+        self.version = 0  #: bumped on every change
+        self.cache: dict = {}  #: results derived from this lexicon (profiles.derive); emptied on every change
+        for e in table6() if entries is None else entries:
+            self._words[normalize_word(e.word)] = e
+
+    # ------------------------------------------------------------ lookup
+
+    def __contains__(self, word: object) -> bool:
+        return isinstance(word, str) and normalize_word(word) in self._words
+
+    def __iter__(self) -> Iterator[WordEntry]:
+        return iter(self._words.values())
+
+    def __len__(self) -> int:
+        return len(self._words)
+
+    def __repr__(self) -> str:
+        return f"Lexicon({len(self)} words)"
+
+    @property
+    def words(self) -> tuple[WordEntry, ...]:
+        """Every entry, Table 6 first, then added words in the order they came."""
+        return tuple(self._words.values())
+
+    def close_matches(self, word: str, n: int = 3) -> list[str]:
+        """Known words that look like ``word`` (difflib), best first."""
+        return difflib.get_close_matches(normalize_word(word), list(self._words), n=n, cutoff=0.6)
+
+    def get(self, word: str) -> WordEntry:
+        """The entry of ``word``; :class:`UnknownWordError` with close matches if it is not known."""
+        key = normalize_word(word)
+        try:
+            return self._words[key]
+        except KeyError:
+            pass
+        sample = list(self._words)[:20]
+        raise UnknownWordError(word.strip() if isinstance(word, str) else word, self.close_matches(key), len(self), sample)
+
+    def activation(self, word: str | WordEntry) -> float:
+        """The word's activation; :class:`NotSynthesisableError` if the lexicon gives none."""
+        entry = word if isinstance(word, WordEntry) else self.get(word)
+        if entry.activation is None:
+            raise NotSynthesisableError(
+                f"{entry.word!r} has no activation in the lexicon (Table 6 gives it an angle only), so no profile can be "
+                "synthesised for it; give it an activation in a lexicon file to use it"
+            )
+        return entry.activation
+
+    def family(self, word: str) -> str | None:
+        """The archetype ``word`` belongs to (Sec. 4.1), or None for a word between archetypes."""
+        return self.get(word).family
+
+    def base_word(self, emotion: str) -> WordEntry:
+        """The base word of an archetype (``"fear"`` -> afraid)."""
+        if emotion not in BASE_WORDS:
+            raise LexiconError(f"no archetype {emotion!r}; choose one of {', '.join(EMOTIONS)}")
+        try:
+            return self._words[BASE_WORDS[emotion]]
+        except KeyError:
+            raise LexiconError(f"the lexicon lacks {BASE_WORDS[emotion]!r}, the base word of {emotion}") from None
+
+    def archetype_angles(self) -> dict[str, float]:
+        """Archetype -> the angle of its base word on the wheel (afraid 70.3, sad 108.5, ...)."""
+        out = {}
+        for emotion in EMOTIONS:
+            base = self.base_word(emotion)
+            if base.angle is None:
+                raise NotSynthesisableError(f"the base word {base.word!r} of {emotion} has no angle, so the wheel cannot be placed")
+            out[emotion] = base.angle
+        return out
+
+    # ------------------------------------------------------------ additions
+
+    def add(
+        self,
+        word: str,
+        activation: float | None = None,
+        evaluation: float | None = None,
+        angle: float | None = None,
+        family: str | None = None,
+        *,
+        replace: bool = False,
+        where: str | None = None,
+    ) -> WordEntry:
+        """Add a word; ``family`` is an archetype (``"fear"``) or its base word (``"afraid"``).
+
+        Activation must be > 0 (it divides and multiplies ranges); the angle is
+        taken modulo 360. A word already known raises :class:`LexiconError`
+        unless ``replace``; replacing a base word keeps it the base of its
+        archetype (its family cannot change).
+        """
+        where = where or f"word {word!r}"
+        key = normalize_word(word)
+        if not key:
+            raise LexiconError(f"{where}: the word is empty")
+        a = _number(activation, "activation", where, positive=True)
+        ev = _number(evaluation, "evaluation", where)
+        ang = _number(angle, "angle", where)
+        if ang is not None:
+            ang = ang % 360.0
+        fam = _family(family, where)
+        old = self._words.get(key)
+        if old is not None and not replace:
+            raise LexiconError(f"{where}: {key!r} is already in the lexicon (pass replace=True to change it)")
+        base = bool(old and old.base)
+        if base:
+            if fam is not None and fam != old.family:
+                raise LexiconError(f"{where}: {key!r} is the base word of {old.family}; its family cannot be {fam}")
+            fam = old.family
+        if a is None and ang is None:
+            raise LexiconError(f"{where}: give at least an activation (for synthesis) or an angle (for the wheel)")
+        entry = WordEntry(key, a, ev, ang, fam, base)
+        self._words[key] = entry
+        self.version += 1
+        self.cache.clear()
+        return entry
+
+    def load_text(self, text: str, *, source: str = "<lexicon>", format: str | None = None) -> list[WordEntry]:
+        """Add the words of a lexicon file's text; returns the entries added.
+
+        Formats (``format`` ``"csv"`` or ``"json"``; None guesses: JSON if the
+        text starts with ``[`` or ``{``):
+
+        - CSV with a header naming ``word, activation, evaluation, angle`` and
+          optionally ``family``; empty cells are "not given"; ``#`` lines are comments.
+        - JSON: a list of objects with those keys (``null`` for not given), as
+          ``emoface words --json`` prints, or ``{"words": [...]}``.
+
+        A file's word replaces a word of the same name already known (so an
+        edited ``emoface words --json`` loads back); the same word twice in one
+        file is an error. Nothing is added if any entry is bad.
+        """
+        rows = _parse(text, source, format)
+        seen: dict[str, str] = {}
+        staged = Lexicon(self._words.values())
+        added = []
+        for where, row in rows:
+            word = row.get("word")
+            if not isinstance(word, str) or not normalize_word(word):
+                raise LexiconError(f"{where}: every entry needs a word")
+            key = normalize_word(word)
+            if key in seen:
+                raise LexiconError(f"{where}: {key!r} is listed twice (first at {seen[key]})")
+            seen[key] = where
+            added.append(staged.add(key, row.get("activation"), row.get("evaluation"), row.get("angle"), row.get("family"), replace=True, where=where))
+        self._words = staged._words
+        self.version += 1
+        self.cache.clear()
+        return added
+
+    @classmethod
+    def from_text(cls, text: str, *, source: str = "<lexicon>", format: str | None = None) -> Lexicon:
+        """Table 6 plus the words of a lexicon file's text (see :meth:`load_text`)."""
+        lex = cls()
+        lex.load_text(text, source=source, format=format)
+        return lex
+
+    def to_json(self) -> list[dict]:
+        """``[{"word", "activation", "evaluation", "angle", "family"}, ...]``, loadable by :meth:`load_text`."""
+        return [e.to_json() for e in self._words.values()]
+
+
+def _parse(text: str, source: str, format: str | None) -> list[tuple[str, dict]]:
+    if not isinstance(text, str):
+        raise LexiconError(f"{source}: lexicon text must be str, got {type(text).__name__}")
+    fmt = format.lower() if format else ("json" if text.lstrip()[:1] in ("[", "{") else "csv")
+    if fmt == "json":
+        return _parse_json(text, source)
+    if fmt == "csv":
+        return _parse_csv(text, source)
+    raise LexiconError(f"{source}: unknown lexicon format {format!r}; use 'csv' or 'json'")
+
+
+def _parse_json(text: str, source: str) -> list[tuple[str, dict]]:
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise LexiconError(f"{source}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+    if isinstance(data, dict) and "words" in data:
+        data = data["words"]
+    if not isinstance(data, list):
+        raise LexiconError(f"{source}: a JSON lexicon is a list of {{\"word\", \"activation\", \"evaluation\", \"angle\", \"family\"}} objects")
+    out = []
+    for i, item in enumerate(data):
+        where = f"{source}, entry {i + 1}"
+        if not isinstance(item, dict):
+            raise LexiconError(f"{where}: expected an object with keys {', '.join(COLUMNS)}, got {type(item).__name__}")
+        unknown = set(item) - set(COLUMNS)
+        if unknown:
+            raise LexiconError(f"{where}: unknown keys {', '.join(sorted(unknown))}; the keys are {', '.join(COLUMNS)}")
+        out.append((where, item))
+    return out
+
+
+def _parse_csv(text: str, source: str) -> list[tuple[str, dict]]:
+    lines = [(n + 1, line) for n, line in enumerate(text.splitlines()) if line.strip() and not line.lstrip().startswith("#")]
+    if not lines:
+        raise LexiconError(f"{source}: empty lexicon; expected a header 'word,activation,evaluation,angle[,family]' and rows")
+    reader = csv.reader(io.StringIO("\n".join(line for _, line in lines)))
+    rows = list(reader)
+    header = [normalize_word(h) for h in rows[0]]
+    hline = lines[0][0]
+    missing = [c for c in COLUMNS[:4] if c not in header]
+    if missing:
+        raise LexiconError(f"{source}, line {hline}: header lacks {', '.join(missing)}; expected 'word,activation,evaluation,angle[,family]'")
+    unknown = [h for h in header if h not in COLUMNS]
+    if unknown:
+        raise LexiconError(f"{source}, line {hline}: unknown columns {', '.join(unknown)}; the columns are {', '.join(COLUMNS)}")
+    out = []
+    for (n, _), cells in zip(lines[1:], rows[1:]):
+        where = f"{source}, line {n}"
+        if len(cells) != len(header):
+            raise LexiconError(f"{where}: {len(cells)} fields, the header has {len(header)}")
+        out.append((where, {h: c.strip() for h, c in zip(header, cells)}))
+    return out
+
+
+__all__ = [
+    "BASE_WORDS",
+    "COLUMNS",
+    "Lexicon",
+    "LexiconError",
+    "NotSynthesisableError",
+    "UnknownWordError",
+    "normalize_word",
+]
