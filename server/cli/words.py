@@ -1,4 +1,4 @@
-"""``emoface words``: the emotion lexicon (Table 6)."""
+"""``emoface words``: the emotion lexicon (Table 6, plus the words of ``--lexicon FILE``)."""
 
 from __future__ import annotations
 
@@ -15,15 +15,25 @@ def register(sub: argparse._SubParsersAction) -> None:
         "Plutchik's angle on the emotion wheel (Raouzaiou et al. 2002, Table 6), and the archetype family a word belongs to.",
     )
     p.add_argument("--json", action="store_true", help='print a JSON list of {"word", "activation", "evaluation", "angle", "family"}')
+    p.add_argument(
+        "--lexicon", metavar="FILE",
+        help="add the words of a lexicon file: CSV (word,activation,evaluation,angle[,family]) or JSON as --json prints",
+    )
     p.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from profiles.tables import table6
+    from profiles.lexicon import Lexicon
 
-    words = table6()
+    if args.lexicon:
+        from server.cli.synth import read_lexicon
+
+        lexicon = read_lexicon(args.lexicon)
+    else:
+        lexicon = Lexicon()
+    words = lexicon.words
     if args.json:
-        print_json([w.to_json() for w in words])
+        print_json(lexicon.to_json())
         return 0
     print_table(
         ("word", "activation", "evaluation", "angle", "family"),
