@@ -245,7 +245,8 @@ class Lexicon:
         text starts with ``[`` or ``{``):
 
         - CSV with a header naming ``word, activation, evaluation, angle`` and
-          optionally ``family``; empty cells are "not given"; ``#`` lines are comments.
+          optionally ``family``; empty or left-off trailing cells are "not given";
+          ``#`` lines are comments.
         - JSON: a list of objects with those keys (``null`` for not given), as
           ``emoface words --json`` prints, or ``{"words": [...]}``.
 
@@ -332,8 +333,9 @@ def _parse_csv(text: str, source: str) -> list[tuple[str, dict]]:
     out = []
     for (n, _), cells in zip(lines[1:], rows[1:]):
         where = f"{source}, line {n}"
-        if len(cells) != len(header):
-            raise LexiconError(f"{where}: {len(cells)} fields, the header has {len(header)}")
+        if len(cells) > len(header):
+            raise LexiconError(f"{where}: {len(cells)} fields, the header has {len(header)} ({', '.join(header)})")
+        cells = cells + [""] * (len(header) - len(cells))  # trailing cells left off: not given
         out.append((where, {h: c.strip() for h, c in zip(header, cells)}))
     return out
 
