@@ -1,0 +1,123 @@
+"""The emoface service: ``create_app(settings)`` builds the FastAPI app around the pure cores.
+
+The app holds one :class:`Service` (settings, lexicon, metrics, the channel hub) in
+``app.state.service``. Lifespan: the hub starts (and joins Redis when ``EMOFACE_REDIS_URL`` is
+set); on shutdown every subscriber gets the protocol's ``end`` message and a normal close.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import pathlib
+import socket
+import time
+
+import uvicorn
+from fastapi import FastAPI
+from fastapi.staticfiles import StaticFiles
+
+from server import errors
+from server.channels import Hub
+from server.limits import Guard
+from server.metrics import Metrics, RequestTimer
+from server.settings import Settings
+
+WEB_DIR = pathlib.Path(__file__).resolve().parent.parent / "client" / "web"
+
+
+class Service:
+    """Everything one app instance owns."""
+
+    def __init__(self, settings: Settings) -> None:
+        from profiles.lexicon import Lexicon
+
+        self.settings = settings
+        self.instance = settings.instance or f"{socket.gethostname()}:{os.getpid()}"
+        self.started = time.time()
+        self.lexicon = Lexicon()
+        self.metrics = Metrics()
+        self.hub = Hub(settings, self.instance)
+        if settings.redis_url:
+            from server.redis_backend import RedisBackend
+
+            self.hub.backend = RedisBackend(self.hub, settings.redis_url)
+        self.metrics.watch(self.hub)
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or Settings()
+    service = Service(settings)
+
+    @contextlib.asynccontextmanager
+    async def lifespan(app: FastAPI):
+        await service.hub.start()
+        try:
+            yield
+        finally:
+            await service.hub.shutdown()
+
+    app = FastAPI(
+        title="emoface",
+        version="0.1.0",
+        summary="MPEG-4 facial expressions: emotion words to FAP animation, feature points to emotions, live FAP streams.",
+        description="Raouzaiou, Tsapatsoulis, Karpouzis, Kollias, *Parameterized facial expression synthesis based on MPEG-4*, "
+        "EURASIP JASP 2002. Every error is a JSON body `{error, detail, accepted}`. Websocket channels: `WS /stream/{channel}` "
+        "(subscribe), `WS /publish/{channel}` (produce); wire format in protocol/SPEC.md.",
+        lifespan=lifespan,
+    )
+    app.state.service = service
+    errors.install(app)
+
+    from server import routes_channels, routes_rest
+
+    app.include_router(routes_rest.router)
+    app.include_router(routes_channels.router)
+
+    web = pathlib.Path(settings.web_dir) if settings.web_dir else WEB_DIR
+    if (web / "index.html").is_file():
+        app.mount("/", StaticFiles(directory=web, html=True), name="web")
+    else:
+
+        @app.get("/", include_in_schema=False)
+        async def index() -> dict:
+            return {"service": "emoface", "docs": "/docs", "health": "/healthz", "player": "not installed (client/web/ has no index.html)"}
+
+    app.add_middleware(Guard, settings=settings, metrics=service.metrics)
+    app.add_middleware(RequestTimer, metrics=service.metrics)
+    return app
+
+
+class Server(uvicorn.Server):
+    """uvicorn's server, with the channels ended *before* uvicorn closes the connections.
+
+    uvicorn's own shutdown closes every websocket with 1012 (service restart); ending the hub
+    first gives each subscriber the protocol's ``end`` message and a normal (1000) close.
+    """
+
+    async def shutdown(self, sockets=None) -> None:
+        app = self.config.loaded_app
+        while app is not None and not hasattr(app, "state"):
+            app = getattr(app, "app", None)
+        if app is not None:
+            await app.state.service.hub.shutdown()
+        await super().shutdown(sockets)
+
+
+def uvicorn_config(app: FastAPI, settings: Settings) -> uvicorn.Config:
+    return uvicorn.Config(
+        app,
+        host=settings.host,
+        port=settings.port,
+        ws=settings.ws,
+        log_level=settings.log_level,
+        ws_max_size=2 * settings.max_message_bytes,
+        ws_per_message_deflate=False,  # FAP messages are a few bytes of range-coded data: deflate only costs CPU
+        timeout_graceful_shutdown=5,
+        lifespan="on",
+    )
+
+
+def service_of(app_or_request) -> Service:
+    app = getattr(app_or_request, "app", app_or_request)
+    return app.state.service

@@ -1,0 +1,104 @@
+"""Errors as JSON: every refusal says what was wrong and what is accepted.
+
+The body of every 4xx/5xx response is ``{"error": code, "detail": sentence, "accepted": ...}``
+(``accepted`` describes the valid input; extra keys such as ``suggestions`` or ``limit``
+may follow). Websocket refusals use the close codes of RFC 6455 section 7.4.1 with the
+same sentence as the reason (at most 123 bytes, the limit of a close frame).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+# RFC 6455 section 7.4.1 close codes used by the service.
+CLOSE_NORMAL = 1000  #: the stream ended (shutdown, channel removed)
+CLOSE_GOING_AWAY = 1001
+CLOSE_UNSUPPORTED = 1003  #: a message type the endpoint does not take (text where binary is expected, ...)
+CLOSE_INVALID_DATA = 1007  #: a message that does not decode (bad JSON, bad frame)
+CLOSE_POLICY = 1008  #: refused: token, origin, limits, too slow
+CLOSE_TOO_BIG = 1009  #: a message over max_message_bytes
+CLOSE_INTERNAL = 1011
+CLOSE_TRY_AGAIN = 1013  #: a limit that frees up later (channels, subscribers)
+
+
+class ApiError(Exception):
+    """An HTTP error with a JSON body; raise it from any route."""
+
+    def __init__(self, status: int, error: str, detail: str, accepted: Any = None, headers: dict[str, str] | None = None, **extra: Any) -> None:
+        super().__init__(detail)
+        self.status = status
+        self.error = error
+        self.detail = detail
+        self.accepted = accepted
+        self.headers = headers
+        self.extra = extra
+
+    def body(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"error": self.error, "detail": self.detail}
+        if self.accepted is not None:
+            out["accepted"] = self.accepted
+        out.update(self.extra)
+        return out
+
+
+class WsRefusal(Exception):
+    """A websocket refusal: close with ``code`` and ``reason`` (or an HTTP status before accept)."""
+
+    def __init__(self, code: int, reason: str, status: int = 403) -> None:
+        super().__init__(reason)
+        self.code = code
+        self.reason = close_reason(reason)
+        self.status = status
+
+
+def close_reason(text: str) -> str:
+    """Trim ``text`` to the 123 UTF-8 bytes a close frame can carry."""
+    data = text.encode()
+    if len(data) <= 123:
+        return text
+    return data[:120].decode(errors="ignore") + "..."
+
+
+def _loc(loc: tuple) -> str:
+    parts = [str(p) for p in loc if p not in ("body",)]
+    if parts and parts[0] in ("query", "path", "header"):
+        return f"{parts[0]} parameter {'.'.join(parts[1:])!r}" if len(parts) > 1 else parts[0]
+    return "body field " + ".".join(parts) if parts else "request body"
+
+
+def install(app: FastAPI) -> None:
+    """Register the handlers that turn every error into the JSON body above."""
+
+    @app.exception_handler(ApiError)
+    async def _api_error(request: Request, exc: ApiError) -> JSONResponse:
+        return JSONResponse(exc.body(), status_code=exc.status, headers=exc.headers)
+
+    @app.exception_handler(RequestValidationError)
+    async def _validation(request: Request, exc: RequestValidationError) -> JSONResponse:
+        problems = []
+        for err in exc.errors():
+            where = _loc(tuple(err.get("loc", ())))
+            got = err.get("input")
+            shown = "" if got is None or isinstance(got, dict) else f" (got {got!r})"
+            problems.append(f"{where}: {err.get('msg', 'invalid')}{shown}")
+        body = {
+            "error": "invalid_request",
+            "detail": "; ".join(problems) or "invalid request",
+            "accepted": "see the endpoint's parameters at /docs",
+        }
+        return JSONResponse(body, status_code=422)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        if exc.status_code == 404:
+            body = {"error": "not_found", "detail": f"no endpoint {request.url.path}", "accepted": "the endpoints listed at /docs"}
+        elif exc.status_code == 405:
+            body = {"error": "method_not_allowed", "detail": f"{request.method} is not accepted on {request.url.path}", "accepted": exc.headers.get("Allow", "") if exc.headers else ""}
+        else:
+            body = {"error": "http_error", "detail": str(exc.detail), "accepted": "see /docs"}
+        return JSONResponse(body, status_code=exc.status_code, headers=exc.headers)

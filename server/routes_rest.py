@@ -1,0 +1,245 @@
+"""REST: synthesis, lexicon, profiles, analysis, rendering, health and metrics.
+
+Every error is ``{"error", "detail", "accepted"}`` (server.errors); the paper's rules live in
+``profiles``, this module only validates, calls and shapes the answer.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from typing import Any, Literal
+
+import numpy as np
+from fastapi import APIRouter, Query, Request
+from fastapi.responses import JSONResponse, PlainTextResponse, Response
+from pydantic import BaseModel, Field
+
+from server.errors import ApiError
+from server.metrics import CONTENT_TYPE_LATEST
+
+router = APIRouter()
+
+TIMING_DEFAULTS = {"fps": 25.0, "onset": 0.5, "apex": 1.0, "offset": 0.5}
+
+
+def _service(request: Request):
+    return request.app.state.service
+
+
+def synthesis_error(exc: Exception, word: str) -> ApiError:
+    """Map the synthesis errors (all ValueError) to 404/422 JSON, close matches included."""
+    from profiles.lexicon import NotSynthesisableError, UnknownWordError
+
+    if isinstance(exc, UnknownWordError):
+        return ApiError(404, "unknown_word", str(exc), accepted="a word of GET /emotions", suggestions=list(exc.suggestions))
+    if isinstance(exc, NotSynthesisableError):
+        return ApiError(422, "not_synthesisable", str(exc), accepted="a word of GET /emotions with an activation value")
+    name = type(exc).__name__
+    accepted = {
+        "ProfileIndexError": "a profile index the word's archetypes have in Table 5 (GET /profiles)",
+        "IntensityError": "intensity in [0, 1]",
+        "AnimationError": "fps in (0, 1000], onset/apex/offset >= 0 seconds",
+    }.get(name, "see /docs")
+    return ApiError(422, "invalid_" + name.removesuffix("Error").lower(), str(exc), accepted=accepted)
+
+
+def synthesize_word(service, word: str, profile: int | None, intensity: float, seed: int | None):
+    from profiles.synthesis import synthesize
+
+    try:
+        return synthesize(word, profile, intensity, seed, service.lexicon)
+    except ValueError as exc:
+        raise synthesis_error(exc, word) from None
+
+
+@router.get("/synthesize", tags=["synthesis"], summary="Profile, FAP values and animation of an emotion word")
+def get_synthesize(
+    request: Request,
+    word: str = Query(..., description="an emotion word (GET /emotions)", examples=["worried"]),
+    profile: int | None = Query(None, ge=0, description="base profile index P(K) (default: fear 8, the others 0)"),
+    intensity: float = Query(1.0, ge=0, le=1, description="scale toward neutral, 0..1"),
+    seed: int | None = Query(None, description="draw the values inside the ranges with this seed instead of the centres"),
+    fps: float = Query(TIMING_DEFAULTS["fps"], gt=0, le=1000, description="animation frames per second"),
+    onset: float = Query(TIMING_DEFAULTS["onset"], ge=0, le=60, description="seconds from neutral to the expression"),
+    apex: float = Query(TIMING_DEFAULTS["apex"], ge=0, le=3600, description="seconds the expression is held"),
+    offset: float = Query(TIMING_DEFAULTS["offset"], ge=0, le=60, description="seconds back to neutral"),
+    format: Literal["json", "fap"] = Query("json", description="json: the object of `emoface synth --json`; fap: the animation as an MPEG-4 .fap file"),
+):
+    service = _service(request)
+    result = synthesize_word(service, word, profile, intensity, seed)
+    try:
+        fapfile = result.animate(fps, onset, apex, offset)
+    except ValueError as exc:
+        raise synthesis_error(exc, word) from None
+    if format == "fap":
+        from protocol.fapfile import format_fap
+
+        name = result.word.word.replace(" ", "_")
+        return PlainTextResponse(format_fap(fapfile), media_type="text/plain", headers={"Content-Disposition": f'attachment; filename="{name}.fap"'})
+    out = result.to_json()
+    out["profile"] = {"name": result.profile.name, "index": result.profile.index, "requested": profile}
+    out["intensity"] = result.intensity
+    out["seed"] = result.seed
+    out["timing"] = {"fps": fps, "onset": onset, "apex": apex, "offset": offset, "frames": len(fapfile), "duration": len(fapfile) / fps}
+    return out
+
+
+# ---------------------------------------------------------------- lexicon
+
+
+class NewWord(BaseModel):
+    word: str = Field(..., min_length=1, max_length=64, description="the new emotion word")
+    activation: float | None = Field(None, description="Whissell's activation (needed to synthesise)")
+    evaluation: float | None = Field(None, description="Whissell's evaluation")
+    angle: float | None = Field(None, description="Plutchik's angle on the emotion wheel, degrees")
+    family: str | None = Field(None, description="the archetype the word belongs to (Sec. 4.1), if any")
+    replace: bool = Field(False, description="replace a word of the same name")
+
+
+@router.get("/emotions", tags=["lexicon"], summary="The emotion lexicon (Table 6 and added words)")
+def get_emotions(request: Request):
+    lex = _service(request).lexicon
+    return {"words": [w.to_json() for w in lex.words], "count": len(lex)}
+
+
+@router.post("/emotions", tags=["lexicon"], status_code=201, summary="Add an emotion word (needs the driving token)")
+def post_emotions(request: Request, body: NewWord):
+    from profiles.lexicon import LexiconError
+    from server.security import require_driver
+
+    service = _service(request)
+    require_driver(service.settings, request)
+    try:
+        entry = service.lexicon.add(body.word, body.activation, body.evaluation, body.angle, body.family, replace=body.replace)
+    except LexiconError as exc:
+        exists = "already" in str(exc)
+        raise ApiError(
+            409 if exists else 422,
+            "word_exists" if exists else "invalid_word",
+            str(exc),
+            accepted='{"word", "activation", "evaluation", "angle", "family" (one of the six archetypes), "replace": true to overwrite}',
+        ) from None
+    return entry.to_json()
+
+
+# ---------------------------------------------------------------- profiles
+
+
+@router.get("/profiles", tags=["profiles"], summary="The archetypal profiles of Table 5")
+def get_profiles():
+    from profiles.tables import archetypal_profiles
+
+    return {"profiles": [p.to_json() for p in archetypal_profiles()]}
+
+
+@router.get("/profiles/{emotion}", tags=["profiles"], summary="One emotion's profiles (an archetype, or any word of the lexicon)")
+def get_profile(request: Request, emotion: str, index: int | None = Query(None, ge=0, description="only P(index)")):
+    from profiles.profile import EMOTIONS
+    from profiles.tables import archetypal_profiles
+
+    name = emotion.strip().lower()
+    if name in EMOTIONS:
+        found = [p.to_json() for p in archetypal_profiles() if p.emotion == name and (index is None or p.index == index)]
+        if not found:
+            n = sum(1 for p in archetypal_profiles() if p.emotion == name)
+            raise ApiError(404, "unknown_profile", f"{name} has no profile P({index})", accepted=f"index 0..{n - 1}")
+        return {"emotion": name, "profiles": found}
+    from profiles.derive import profile_for
+
+    try:
+        derived = profile_for(name, index, _service(request).lexicon)
+    except ValueError as exc:
+        err = synthesis_error(exc, name)
+        if err.error == "unknown_word":
+            err.detail = f"{emotion!r} is neither an archetype ({', '.join(EMOTIONS)}) nor a word of the lexicon; {exc}"
+            err.accepted = f"one of {', '.join(EMOTIONS)} or a word of GET /emotions"
+        raise err from None
+    return {"emotion": name, "profiles": [derived.to_json()]}
+
+
+# ---------------------------------------------------------------- analysis
+
+
+@router.post("/analyze", tags=["analysis"], summary="Emotions from a feature-point track (Sec. 5)")
+async def post_analyze(
+    request: Request,
+    format: Literal["native", "ibug68", "mediapipe"] = Query("native", description="track format (native: {neutral, frames, fps})"),
+    intermediate: bool = Query(False, description="also the intermediate-word profiles"),
+    explain: bool = Query(False, description="per-frame explanation of the beliefs"),
+):
+    service = _service(request)
+    s = service.settings
+    raw = await request.body()
+    try:
+        obj = json.loads(raw)
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise ApiError(400, "invalid_json", f"the body is not JSON: {exc}", accepted="a JSON track: {\"neutral\": {\"3.1\": [x, y], ...}, \"frames\": [...], \"fps\": 25}") from None
+    if not isinstance(obj, dict):
+        raise ApiError(422, "invalid_track", f"the track must be a JSON object, got {type(obj).__name__}", accepted='{"neutral", "frames", "fps"}')
+    frames = obj.get("frames")
+    if isinstance(frames, list) and len(frames) > s.max_analyze_frames:
+        raise ApiError(
+            413, "too_many_frames", f"the track has {len(frames)} frames, over the limit of {s.max_analyze_frames}",
+            accepted=f"at most {s.max_analyze_frames} frames (EMOFACE_MAX_ANALYZE_FRAMES) and {s.max_body_bytes} bytes", limit="frames",
+        )
+    from profiles.adapters import track_from_json
+    from profiles.analysis import analyze
+    from profiles.track import TrackLimits
+
+    try:
+        track = track_from_json(obj, format=format, limits=TrackLimits(max_frames=s.max_analyze_frames))
+        result = analyze(track, intermediate=intermediate)
+    except ValueError as exc:
+        raise ApiError(422, "invalid_track", str(exc), accepted="a track in the chosen format; see `emoface analyze --help`") from None
+    return result.to_json(explain=explain)
+
+
+# ---------------------------------------------------------------- rendering
+
+
+@router.get("/render", tags=["rendering"], summary="The face showing an emotion word, as PNG or SVG")
+def get_render(
+    request: Request,
+    word: str = Query(..., description="an emotion word (GET /emotions)"),
+    format: Literal["png", "svg"] = Query("png"),
+    size: int = Query(512, ge=32, le=2048, description="image size in pixels"),
+    intensity: float = Query(1.0, ge=0, le=1),
+    profile: int | None = Query(None, ge=0),
+):
+    from client import render
+
+    result = synthesize_word(_service(request), word, profile, intensity, None)
+    values = np.zeros(68)
+    mask = np.zeros(68, dtype=bool)
+    for j, v in result.values.items():
+        values[j - 1] = v
+        mask[j - 1] = True
+    if format == "svg":
+        return Response(render.render_svg(values, mask, size=size), media_type="image/svg+xml")
+    return Response(render.render_png(values, mask, size=size), media_type="image/png")
+
+
+# ---------------------------------------------------------------- operations
+
+
+@router.get("/healthz", tags=["operations"], summary="Liveness and readiness")
+def healthz(request: Request):
+    service = _service(request)
+    hub = service.hub
+    healthy = hub.backend.healthy()
+    body: dict[str, Any] = {
+        "status": "ok" if healthy else "degraded",
+        "instance": service.instance,
+        "backend": hub.backend.name,
+        "uptime": round(time.time() - service.started, 3),
+        "channels": len(hub.channels),
+        "driven": hub.driven,
+        "subscribers": hub.subscriber_count,
+    }
+    return JSONResponse(body, status_code=200 if healthy else 503)
+
+
+@router.get("/metrics", tags=["operations"], summary="Prometheus metrics")
+def metrics(request: Request):
+    return Response(_service(request).metrics.render(), media_type=CONTENT_TYPE_LATEST)

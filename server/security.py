@@ -1,0 +1,135 @@
+"""Who may drive, who may subscribe, from which origin, how often.
+
+- Driving (``POST /channels/{c}/play``, ``WS /publish/{c}``, ``POST /emotions``) needs
+  ``Authorization: Bearer <EMOFACE_TOKEN>``; with no token configured only loopback
+  clients (127.0.0.0/8, ::1) may drive.
+- Subscribing to a channel listed in ``EMOFACE_SUBSCRIBE_TOKENS`` needs that channel's token
+  (``Authorization: Bearer`` or ``?token=`` since browsers cannot set websocket headers).
+- Websocket ``Origin`` must be in ``EMOFACE_ALLOWED_ORIGINS`` when the header is present
+  (browsers always send it; other clients usually do not).
+- HTTP requests are rate limited per client address by a token bucket.
+"""
+
+from __future__ import annotations
+
+import hmac
+import ipaddress
+import time
+from collections import OrderedDict
+
+from server.errors import CLOSE_POLICY, ApiError, WsRefusal
+from server.settings import Settings
+
+
+def is_loopback(host: str | None) -> bool:
+    if not host:
+        return False
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return host == "localhost"
+
+
+def bearer(headers, query: dict | None = None) -> str | None:
+    """The token of ``Authorization: Bearer ...`` or, failing that, ``?token=``."""
+    value = headers.get("authorization")
+    if value:
+        scheme, _, token = value.partition(" ")
+        if scheme.lower() == "bearer" and token.strip():
+            return token.strip()
+    if query is not None:
+        return query.get("token") or None
+    return None
+
+
+def _same(a: str, b: str) -> bool:
+    return hmac.compare_digest(a.encode(), b.encode())
+
+
+def drive_problem(settings: Settings, client_host: str | None, token: str | None) -> str | None:
+    """Why this client may not drive, or None when it may."""
+    if settings.token is None:
+        if is_loopback(client_host):
+            return None
+        return f"driving needs a bearer token; none is configured (EMOFACE_TOKEN), so only loopback clients may drive and {client_host} is not loopback"
+    if token is None:
+        return "driving needs 'Authorization: Bearer <token>' (the server's EMOFACE_TOKEN)"
+    if not _same(token, settings.token):
+        return "the bearer token does not match the server's EMOFACE_TOKEN"
+    return None
+
+
+def require_driver(settings: Settings, request) -> None:
+    """Raise 401/403 JSON unless the HTTP request may drive."""
+    token = bearer(request.headers)
+    problem = drive_problem(settings, request.client.host if request.client else None, token)
+    if problem is None:
+        return
+    status = 401 if token is None else 403
+    raise ApiError(status, "unauthorized" if status == 401 else "forbidden", problem, accepted="Authorization: Bearer <EMOFACE_TOKEN>", headers={"WWW-Authenticate": "Bearer"})
+
+
+def subscribe_problem(settings: Settings, channel: str, token: str | None) -> str | None:
+    needed = settings.subscribe_tokens.get(channel)
+    if needed is None:
+        return None
+    if token is None:
+        return f"channel {channel!r} needs a subscribe token (Authorization: Bearer or ?token=)"
+    if not _same(token, needed):
+        return f"the subscribe token for channel {channel!r} does not match"
+    return None
+
+
+def origin_problem(settings: Settings, origin: str | None) -> str | None:
+    if origin is None:
+        return None
+    allowed = settings.allowed_origins
+    if "*" in allowed or origin in allowed:
+        return None
+    if not allowed:
+        return f"Origin {origin} is not allowed: the allow-list (EMOFACE_ALLOWED_ORIGINS) is empty, so browser pages may not connect"
+    return f"Origin {origin} is not in the allow-list (EMOFACE_ALLOWED_ORIGINS)"
+
+
+def check_websocket(settings: Settings, websocket, *, drive: bool, channel: str) -> None:
+    """Raise :class:`WsRefusal` (1008) when the websocket may not connect."""
+    problem = origin_problem(settings, websocket.headers.get("origin"))
+    if problem is None:
+        token = bearer(websocket.headers, dict(websocket.query_params))
+        if drive:
+            problem = drive_problem(settings, websocket.client.host if websocket.client else None, token)
+        else:
+            problem = subscribe_problem(settings, channel, token)
+    if problem is not None:
+        raise WsRefusal(CLOSE_POLICY, problem)
+
+
+class RateLimiter:
+    """A token bucket per client address: ``rate`` per second sustained, ``burst`` at once.
+
+    At most ``max_clients`` buckets are kept (least recently seen dropped), so memory is bounded.
+    """
+
+    def __init__(self, rate: float, burst: int, max_clients: int = 10000) -> None:
+        self.rate = rate
+        self.burst = burst
+        self.max_clients = max_clients
+        self._buckets: OrderedDict[str, list[float]] = OrderedDict()
+
+    def retry_after(self, client: str, now: float | None = None) -> float:
+        """0 when the request may go ahead (and is counted), else seconds to wait."""
+        now = time.monotonic() if now is None else now
+        bucket = self._buckets.get(client)
+        if bucket is None:
+            bucket = [float(self.burst), now]
+            self._buckets[client] = bucket
+            if len(self._buckets) > self.max_clients:
+                self._buckets.popitem(last=False)
+        else:
+            self._buckets.move_to_end(client)
+            bucket[0] = min(float(self.burst), bucket[0] + (now - bucket[1]) * self.rate)
+            bucket[1] = now
+        if bucket[0] >= 1.0:
+            bucket[0] -= 1.0
+            return 0.0
+        return (1.0 - bucket[0]) / self.rate

@@ -1,0 +1,86 @@
+"""Service settings: command line over ``EMOFACE_*`` environment variables over the embedded defaults.
+
+Every field is an environment variable named ``EMOFACE_`` + the field name in upper case
+(``EMOFACE_PORT``, ``EMOFACE_REDIS_URL``, ...). ``emoface serve`` turns its options into the
+same fields, so the command line wins over the environment. Lists and maps take JSON
+(``EMOFACE_ALLOWED_ORIGINS='["https://app.example"]'``) or, for lists, comma-separated text.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Annotated, Any, Literal
+
+from pydantic import Field, field_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
+
+WS_IMPLEMENTATIONS = ("websockets-sansio", "websockets", "wsproto")
+
+
+def _split(value: Any) -> Any:
+    if isinstance(value, str):
+        text = value.strip()
+        if text.startswith("["):
+            return json.loads(text)
+        return [part.strip() for part in text.split(",") if part.strip()]
+    return value
+
+
+class Settings(BaseSettings):
+    """The whole configuration of one ``emoface serve`` process (README: "Server settings")."""
+
+    model_config = SettingsConfigDict(env_prefix="EMOFACE_", extra="forbid", validate_default=True)
+
+    host: str = Field("127.0.0.1", description="address to listen on")
+    port: int = Field(8000, ge=0, le=65535, description="TCP port (0: any free port)")
+    fps: float = Field(25.0, gt=0, le=100, description="frame rate of every channel while it plays, frames/s")
+    intra_seconds: float = Field(1.0, gt=0, le=10, description="at most this long between intra frames while playing: a joiner decodes within it")
+    idle_fps: float = Field(2.0, gt=0, le=25, description="rate of the neutral keep-in-sync frames of a channel with nothing to play")
+    token: str | None = Field(None, description="bearer token for driving (play, publish, POST /emotions); unset: only loopback clients may drive")
+    subscribe_tokens: dict[str, str] = Field(default_factory=dict, description='per-channel subscribe tokens, JSON {"channel": "token"}; channels not listed are open')
+    allowed_origins: Annotated[list[str], NoDecode] = Field(
+        default_factory=list,
+        description="websocket Origin allow-list (JSON list or comma-separated; '*' allows any); requests without Origin (non-browser clients) are accepted",
+    )
+    max_message_bytes: int = Field(65536, ge=256, description="largest websocket message accepted from a client")
+    max_body_bytes: int = Field(4 * 1024 * 1024, ge=1024, description="largest HTTP request body (POST /analyze, /emotions, /play)")
+    max_analyze_frames: int = Field(10000, ge=1, description="most frames in one POST /analyze track")
+    max_channels: int = Field(100, ge=1, description="most live channels in this process")
+    max_subscribers: int = Field(5000, ge=1, description="most subscribers on one channel in this process")
+    rate_limit: float = Field(50.0, gt=0, description="sustained HTTP requests per second per client address")
+    rate_burst: int = Field(100, ge=1, description="burst of HTTP requests per client address above the sustained rate")
+    queue_frames: int = Field(50, ge=2, le=10000, description="per-subscriber queue, frames; full: the subscriber skips to the next intra frame")
+    max_lag_seconds: float = Field(10.0, gt=0, description="a subscriber still skipping after this long is closed (1008, 'too slow')")
+    channel_idle_timeout: float = Field(60.0, gt=0, description="a channel with no subscriber and nothing to play is removed after this long")
+    redis_url: str | None = Field(None, description="redis://host:port/db: channels live in Redis, shared by every process with the same URL")
+    lease_ttl: float = Field(3.0, gt=0.2, le=60, description="Redis driver lease, seconds: a channel whose driver dies moves to another process within it")
+    instance: str | None = Field(None, description="name of this process in Redis leases and /healthz (default: host:pid)")
+    ws: Literal["websockets-sansio", "websockets", "wsproto"] = Field("websockets-sansio", description="uvicorn websocket implementation")
+    log_level: Literal["critical", "error", "warning", "info", "debug", "trace"] = Field("warning", description="uvicorn log level")
+    web_dir: str | None = Field(None, description="directory served at / (default: the package's client/web/ if it exists)")
+
+    @field_validator("allowed_origins", mode="before")
+    @classmethod
+    def _origins(cls, value: Any) -> Any:
+        return _split(value)
+
+    @field_validator("subscribe_tokens", mode="before")
+    @classmethod
+    def _tokens(cls, value: Any) -> Any:
+        if isinstance(value, str):
+            return json.loads(value) if value.strip() else {}
+        return value
+
+    @property
+    def intra_interval(self) -> int:
+        """Frames between intra frames while playing (at least 1)."""
+        return max(1, round(self.intra_seconds * self.fps))
+
+
+def describe() -> list[dict[str, Any]]:
+    """Every setting as ``{"env", "default", "description"}`` (for the README and ``serve --help``)."""
+    out = []
+    for name, info in Settings.model_fields.items():
+        default = info.get_default(call_default_factory=True)
+        out.append({"env": f"EMOFACE_{name.upper()}", "field": name, "default": default, "description": info.description or ""})
+    return out
