@@ -12,9 +12,10 @@ shows *now*, position and speed: an expression that replaces another mid-way
 (during its onset, apex or offset) continues from the current values with the
 current velocity, so neither the values nor their rate of change jump. FAPs of
 the old expression that the new one does not use ease back to 0 over the new
-onset. Where the current speed would carry a FAP past its new target, the speed
-is limited (the Fritsch-Carlson bound, 3 x distance / duration) so the curve
-does not overshoot.
+onset. The speed is kept, not cut: a FAP moving fast toward a near target may
+carry briefly past it (by at most 4/27 x onset x its speed, the cubic's bound)
+and settle back, as a face does; limiting the speed instead would make the very
+jump in speed this avoids.
 
 Frames are numbered 0, 1, 2, ... at ``1/fps`` seconds apart. Each frame has a
 mask: the FAPs the current expression moves (its own, and any still returning
@@ -108,13 +109,7 @@ class _Segment:
 
 
 def _ease(t0: float, T: float, p0: np.ndarray, v0: np.ndarray, p1: np.ndarray) -> _Segment:
-    d = p1 - p0
-    v = v0.copy()
-    limit = 3.0 * np.abs(d) / T
-    toward = np.sign(v) == np.sign(d)
-    too_fast = toward & (d != 0) & (np.abs(v) > limit)
-    v[too_fast] = np.sign(d[too_fast]) * limit[too_fast]  # monotone: no overshoot past the target
-    return _Segment(t0, T, p0, v, p1)
+    return _Segment(t0, T, p0, v0.copy(), p1)
 
 
 class Animator:
