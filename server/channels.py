@@ -160,6 +160,10 @@ class Subscriber:
                 if message[0] < 0x80:
                     counters.frames_sent += 1
                     counters.bytes_sent += len(message)
+        except Exception as exc:  # the peer went away (or the transport failed): just stop
+            if self.closed is None:
+                self.closed = (CLOSE_NORMAL, "")
+            log.debug("subscriber %s: writer stopped: %r", self.name, exc)
         finally:
             code, reason = self.closed or (CLOSE_NORMAL, "")
             if self.closed is None:

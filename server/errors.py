@@ -93,6 +93,13 @@ def install(app: FastAPI) -> None:
         }
         return JSONResponse(body, status_code=422)
 
+    @app.exception_handler(Exception)
+    async def _internal(request: Request, exc: Exception) -> JSONResponse:
+        import logging
+
+        logging.getLogger("emoface.server").exception("%s %s", request.method, request.url.path)
+        return JSONResponse({"error": "internal", "detail": f"internal error: {type(exc).__name__}", "accepted": "this request is valid; the server failed (logged)"}, status_code=500)
+
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
         if exc.status_code == 404:

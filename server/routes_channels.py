@@ -174,7 +174,7 @@ async def stream(websocket: WebSocket, channel: str):
     async def _close(code: int, reason: str) -> None:
         await websocket.close(code, reason)
 
-    sub = Subscriber(websocket.send, _close, queue_frames=s.queue_frames, max_lag=s.max_lag_seconds, counters=hub.counters, name=channel)
+    sub = Subscriber(websocket.send_bytes, _close, queue_frames=s.queue_frames, max_lag=s.max_lag_seconds, counters=hub.counters, name=channel)
     try:
         ch.add(sub)
     except WsRefusal as r:

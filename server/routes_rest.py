@@ -183,9 +183,12 @@ async def post_analyze(
             413, "too_many_frames", f"the track has {len(frames)} frames, over the limit of {s.max_analyze_frames}",
             accepted=f"at most {s.max_analyze_frames} frames (EMOFACE_MAX_ANALYZE_FRAMES) and {s.max_body_bytes} bytes", limit="frames",
         )
-    from profiles.adapters import track_from_json
-    from profiles.analysis import analyze
-    from profiles.track import TrackLimits
+    try:
+        from profiles.adapters import track_from_json
+        from profiles.analysis import analyze
+        from profiles.track import TrackLimits
+    except ImportError as exc:  # the analysis subsystem is not in this installation
+        raise ApiError(503, "analysis_unavailable", f"the analysis subsystem cannot be loaded: {exc}", accepted="retry on a server with profiles.analysis") from None
 
     try:
         track = track_from_json(obj, format=format, limits=TrackLimits(max_frames=s.max_analyze_frames))

@@ -1,0 +1,183 @@
+"""Real servers on loopback for the server tests: ``emoface serve`` subprocesses and ``redis-server``.
+
+Import the fixtures' building blocks from here (this is not a conftest): ``free_port()``,
+``ServeProcess`` (a real ``python -m server.cli serve`` on a free port, stopped with SIGTERM),
+``RedisServer`` (a real ``redis-server`` on a free port, no persistence), and small HTTP/websocket
+helpers built on httpx and ``websockets.sync.client``.
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+
+import httpx
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class ServeProcess:
+    """``emoface serve`` as a subprocess on 127.0.0.1:<free port>; ``env`` adds EMOFACE_* settings."""
+
+    def __init__(self, env: dict[str, str] | None = None, args: tuple[str, ...] = (), host: str = "127.0.0.1") -> None:
+        self.port = free_port()
+        self.host = host
+        self.url = f"http://{host}:{self.port}"
+        self.ws_url = f"ws://{host}:{self.port}"
+        self.log = tempfile.NamedTemporaryFile(prefix="emoface-serve-", suffix=".log", delete=False)
+        full = {k: v for k, v in os.environ.items() if not k.startswith("EMOFACE_")}
+        full["PYTHONPATH"] = str(ROOT) + os.pathsep + full.get("PYTHONPATH", "")
+        full["EMOFACE_RATE_LIMIT"] = full.get("EMOFACE_RATE_LIMIT", "1000")
+        full["EMOFACE_RATE_BURST"] = full.get("EMOFACE_RATE_BURST", "2000")
+        full.update(env or {})
+        cmd = [sys.executable, "-m", "server.cli", "serve", "--host", host, "--port", str(self.port), *args]
+        self.proc = subprocess.Popen(cmd, cwd=ROOT, env=full, stdout=self.log, stderr=subprocess.STDOUT)
+        self._wait_ready()
+
+    def _wait_ready(self, timeout: float = 30.0) -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"emoface serve exited with {self.proc.returncode}:\n{self.output()}")
+            try:
+                if httpx.get(self.url + "/healthz", timeout=1.0).status_code in (200, 503):
+                    return
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.05)
+        self.kill()
+        raise RuntimeError(f"emoface serve did not answer /healthz in {timeout} s:\n{self.output()}")
+
+    def output(self) -> str:
+        self.log.flush()
+        return pathlib.Path(self.log.name).read_text(errors="replace")
+
+    def terminate(self, timeout: float = 15.0) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        return self.proc.returncode
+
+    def kill(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+
+    def get(self, path: str, **kw) -> httpx.Response:
+        return httpx.get(self.url + path, timeout=10.0, **kw)
+
+    def post(self, path: str, **kw) -> httpx.Response:
+        return httpx.post(self.url + path, timeout=10.0, **kw)
+
+    def __enter__(self) -> ServeProcess:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.terminate()
+        try:
+            os.unlink(self.log.name)
+        except OSError:
+            pass
+
+
+class RedisServer:
+    """A real ``redis-server`` on 127.0.0.1:<free port>, no persistence, removed on exit."""
+
+    def __init__(self) -> None:
+        exe = shutil.which("redis-server")
+        if exe is None:
+            raise RuntimeError("redis-server is not installed: run tests/install.sh (Debian package redis-server)")
+        self.port = free_port()
+        self.url = f"redis://127.0.0.1:{self.port}/0"
+        self.dir = tempfile.mkdtemp(prefix="emoface-redis-")
+        cmd = [exe, "--port", str(self.port), "--bind", "127.0.0.1", "--save", "", "--appendonly", "no", "--dir", self.dir, "--daemonize", "no", "--protected-mode", "yes"]
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            try:
+                with socket.create_connection(("127.0.0.1", self.port), timeout=0.5) as s:
+                    s.sendall(b"PING\r\n")
+                    if s.recv(16).startswith(b"+PONG"):
+                        return
+            except OSError:
+                time.sleep(0.05)
+        self.stop()
+        raise RuntimeError("redis-server did not start")
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            self.proc.wait(10)
+        shutil.rmtree(self.dir, ignore_errors=True)
+
+    def __enter__(self) -> RedisServer:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+# ---------------------------------------------------------------- websocket helpers
+
+
+def connect(url: str, **kw):
+    """A real websocket client (websockets' sync API)."""
+    from websockets.sync.client import connect as ws_connect
+
+    kw.setdefault("open_timeout", 10)
+    kw.setdefault("close_timeout", 5)
+    return ws_connect(url, **kw)
+
+
+def messages(ws, n: int | None = None, seconds: float | None = None) -> list[bytes]:
+    """Receive ``n`` messages, or all messages for ``seconds``."""
+    out = []
+    deadline = time.monotonic() + (seconds if seconds is not None else 30)
+    from websockets.exceptions import ConnectionClosed
+
+    while (n is None or len(out) < n) and time.monotonic() < deadline:
+        try:
+            out.append(ws.recv(timeout=max(0.01, deadline - time.monotonic())))
+        except (TimeoutError, ConnectionClosed):
+            break
+    return out
+
+
+def decode_all(msgs: list[bytes]):
+    """Run a protocol Decoder over messages; returns (frames, controls, losses)."""
+    from protocol.codec import Control, Decoder, Frame, Loss
+
+    dec = Decoder()
+    frames, controls, losses = [], [], []
+    for m in msgs:
+        for ev in dec.receive(m):
+            if isinstance(ev, Frame):
+                frames.append(ev)
+            elif isinstance(ev, Control):
+                controls.append(ev.message)
+            elif isinstance(ev, Loss):
+                losses.append(ev)
+    return frames, controls, losses
+
+
+def control_of(message: bytes):
+    from protocol.messages import decode_message, is_control
+
+    return decode_message(message) if is_control(message) else None
