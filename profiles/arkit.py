@@ -378,9 +378,9 @@ def arkit_json(values: Mapping[int | str, float] | np.ndarray, mask: np.ndarray 
     shown = blendshapes_to_faps(w, strict=False)
     carried = F if mask is None else np.where(np.asarray(mask, dtype=bool), F, 0.0)
     rep = set(represented_faps())
-    lost = [fap_key(j + 1) for j in np.flatnonzero(carried != 0) if (j + 1) not in rep]
+    lost = [fap_key(int(j) + 1) for j in np.flatnonzero(carried != 0) if (int(j) + 1) not in rep]
     return {
         "blendshapes": weights_dict(w),
-        "faps": {fap_key(j + 1): round(float(v), 1) for j, v in enumerate(shown) if abs(v) >= 0.05},
+        "faps": {fap_key(j + 1): round(float(v), 1) for j, v in enumerate(shown.tolist()) if abs(v) >= 0.05},
         "unrepresented": lost,
     }
