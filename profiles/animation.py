@@ -100,6 +100,8 @@ class _Segment:
     def at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         if math.isinf(self.T):
             return self.p0, np.zeros(N_FAPS)
+        if self.T == 0 or t >= self.t0 + self.T:
+            return self.p1, np.zeros(N_FAPS)
         s = min(max((t - self.t0) / self.T, 0.0), 1.0)
         s2, s3 = s * s, s * s * s
         d = self.p1 - self.p0

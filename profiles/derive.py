@@ -67,6 +67,12 @@ class DerivedProfile(Profile):
     dropped: tuple[int, ...] = ()
     flanks: Flanks | None = None
 
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        object.__setattr__(self, "rules", MappingProxyType(dict(sorted(self.rules.items()))))
+
     def to_json(self) -> dict:
         """``{"emotion", "index", "ranges", "method", "sources": [{"emotion", "index"}]}``."""
         out = super().to_json()

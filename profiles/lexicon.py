@@ -145,6 +145,10 @@ class Lexicon:
         """Every entry, Table 6 first, then added words in the order they came."""
         return tuple(self._words.values())
 
+    def synthesisable(self) -> tuple[WordEntry, ...]:
+        """The words a profile can be derived for: an activation, and a family or an angle (all of Table 6 but accepting)."""
+        return tuple(e for e in self._words.values() if e.activation is not None and (e.family is not None or e.angle is not None))
+
     def close_matches(self, word: str, n: int = 3) -> list[str]:
         """Known words that look like ``word`` (difflib), best first."""
         return difflib.get_close_matches(normalize_word(word), list(self._words), n=n, cutoff=0.6)

@@ -214,8 +214,8 @@ def test_a_bad_file_adds_nothing():
 
 
 def test_every_synthesisable_word_has_a_finite_profile():
-    for entry in Lexicon():
-        if entry.activation is None:
-            continue
-        p = profile_for(entry.word)
+    lex = Lexicon.from_text(CSV)
+    assert {e.word for e in Lexicon(lex.words)} - {e.word for e in lex.synthesisable()} == {"accepting", "calm"}
+    for entry in lex.synthesisable():
+        p = profile_for(entry.word, lexicon=lex)
         assert p.ranges and all(math.isfinite(r.lo) and r.lo <= r.hi for r in p.ranges.values())

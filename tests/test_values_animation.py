@@ -210,6 +210,19 @@ def test_animate_sequence_cue_interrupts():
     assert seq.values[-1].any() == False and seq.mask[-1, 2] and seq.mask[-1, 4]  # noqa: E712
 
 
+def test_zero_length_play_and_release():
+    an = Animator(FPS)
+    an.play({3: 100.0}, 0.2, 0.0, 0.0, hold=True)
+    frames(an, 10)
+    an.release(0.0)  # back to neutral at once
+    i, v, m = an.step()
+    assert not v.any() and m[2] and an.idle
+    an.play({3: 100.0}, 0.0, 0.0, 0.0)  # nothing to show: the next frame is neutral
+    an.play({5: 50.0}, 0.2, 0.2, 0.2)  # and a play right after it starts cleanly
+    out = frames(an)
+    assert max(f[1][4] for f in out) == 50.0 and out[-1][1][4] == 0.0
+
+
 def test_zero_durations_are_allowed():
     fap = animate({3: 100.0}, 10, 0.0, 0.2, 0.0)
     assert fap.values[0, 2] == 100.0 and fap.values[-1, 2] == 0.0
