@@ -1,0 +1,287 @@
+"""Fuzzy beliefs in profiles and emotions (Sec. 5, eqs. 8-11).
+
+For the observed feature vector f of a frame and the k-th profile P_i^(k) of
+emotion i::
+
+    r_ij^(k) = max{g_j ∩ A_ij^(k)} = mu_ij^(k)(f_j)         (10) singleton fuzzification
+    p_i^(k)  = prod_j r_ij^(k)                               (8)  product t-norm
+    b_i      = max_k p_i^(k)                                 (9)  max s-norm
+    q        = argmax_i b_i                                  (11)
+
+**Classes live in feature space.** The paper puts one class A_ij on each FAP
+range of a profile and reads the FAP values off the features one to one. Table
+3's features are not one-to-one with FAPs (see :mod:`profiles.forward`), so
+emoface carries each profile through the forward model: the class A_ij^(k) of
+feature j is the range f_j takes while the profile's FAPs vary over their
+ranges (:meth:`profiles.forward.FeatureModel.feature_ranges_many`), with the
+trapezoid of :mod:`profiles.membership`.
+
+**FAPs no feature observes.** Table 3 sees nothing of push_b_lip (F16),
+depress_chin (F18), lift_cheek (F41, F42), the lip mid-points (F8-F11),
+raise_cornerlip (F12, F13: a symmetric raise keeps s(8.4, 8.3)) or the outer-lip
+FAPs F55-F60. Such a FAP adds no class; :attr:`ProfileSet.unobserved` lists them
+per profile. To keep a profile with few observable FAPs from being favoured (a
+product over fewer classes is larger), emoface deviates from eq. 8 in two
+documented ways:
+
+1. ``classes="all"`` (default, *closed world*): every profile has a class on
+   every feature the face lets us measure. A feature none of the profile's
+   FAPs moves gets the class [0, 0] (the profile animates those FAPs at
+   neutral, which is what synthesis renders), with the noise margin. So every
+   profile, and the neutral class, is judged on the same features.
+   ``classes="profile"`` is the paper's literal form: classes only on the
+   features the profile's FAPs move.
+2. The product is normalised by the number of observed classes: the belief is
+   the geometric mean ``p^(1/n)``. In the closed world n is the same for every
+   profile of a frame, so the ranking is eq. 8's; across frames (and with
+   ``classes="profile"``) it keeps beliefs comparable when points are missing.
+   A profile none of whose classes is observed in a frame has belief 0 there.
+
+**Neutral.** A neutral class (every feature in [0, 0], noise margin) competes
+in eq. 11 and wins ties, so a neutral face comes out as neutral, not as the
+emotion whose profile happens to be widest.
+
+:func:`batch_beliefs` is the vectorised path (frames x profiles x features,
+float32, in cache-sized chunks); :func:`frame_beliefs` computes the same
+numbers literally, one frame, one profile, one class at a time.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from protocol.faps import fap_key
+from profiles.features import FEATURES
+from profiles.forward import FeatureModel
+from profiles.membership import MembershipParams, margin as margin_of, relevance
+from profiles.profile import EMOTIONS, Profile
+
+NEUTRAL = "neutral"
+TABLE5_ORIGIN = "Raouzaiou et al. 2002, Table 5"
+CLASS_MODES = ("all", "profile")
+
+
+def profile_class(p: Profile) -> str:
+    """The emotion a profile counts towards in eq. 9: its archetype, the family of a same-category word, or the word."""
+    method = getattr(p, "method", None)
+    word = getattr(p, "word", None)
+    if method in ("archetypal", "same-category") and word is not None and word.family:
+        return word.family
+    return p.emotion
+
+
+def profile_label(p: Profile) -> str:
+    """A readable, distinct name: ``"fear P(8)"``, ``"terrified P(8)"``, ``"guilty (fear P(8) + sadness P(0))"``, ``"joy P(0) [learned: x.json]"``."""
+    method = getattr(p, "method", None)
+    if method == "archetypal" and p.sources:
+        e, k = p.sources[0]
+        return f"{e} P({k})"
+    if method == "same-category":
+        return f"{p.emotion} P({p.index})"
+    if method == "between-archetypes":
+        return f"{p.emotion} ({' + '.join(f'{e} P({k})' for e, k in p.sources)})"
+    if p.origin == TABLE5_ORIGIN:
+        return p.name
+    return f"{p.name} [{p.origin}]"
+
+
+@dataclass(frozen=True, eq=False)
+class ProfileSet:
+    """K profiles compiled into feature classes for one face, plus the neutral class (last row).
+
+    Rows are grouped by emotion class; ``emotions[e]`` owns rows ``starts[e]:starts[e+1]``.
+    """
+
+    profiles: tuple[Profile | None, ...]  #: None for the neutral row
+    labels: tuple[str, ...]
+    classes_of: tuple[str, ...]  #: the emotion of each row
+    emotions: tuple[str, ...]  #: distinct emotions in output order, NEUTRAL last
+    lo: np.ndarray  #: (K+1, 15) class ranges (NaN where the face cannot measure the feature)
+    hi: np.ndarray
+    margin: np.ndarray  #: (K+1, 15)
+    classes: np.ndarray  #: (K+1, 15) bool: the row has a class on the feature
+    moved: np.ndarray  #: (K+1, 15) bool: some FAP of the profile moves the feature
+    unobserved: tuple[tuple[int, ...], ...]  #: per row, FAPs no feature observes
+    starts: np.ndarray  #: (E+1,) row offsets per emotion
+    mode: str
+    params: MembershipParams
+
+    def __len__(self) -> int:
+        return len(self.labels)
+
+    @property
+    def emotion_rows(self) -> np.ndarray:
+        """(K+1,) index into :attr:`emotions` of each row."""
+        return np.repeat(np.arange(len(self.emotions)), np.diff(self.starts))
+
+    def __post_init__(self) -> None:
+        cls = self.classes
+        h = 0.5 * np.nan_to_num(self.hi - self.lo)
+        a = np.where(cls, 1.0 / self.margin, 0.0)
+        object.__setattr__(self, "_c", np.nan_to_num(0.5 * (self.lo + self.hi)).astype(np.float32))
+        object.__setattr__(self, "_a", np.nan_to_num(a).astype(np.float32))
+        object.__setattr__(self, "_b", (1.0 + np.nan_to_num(a) * h).astype(np.float32))
+        object.__setattr__(self, "_cls", cls.astype(np.float32))
+
+    def describe(self) -> list[dict]:
+        """Per row: label, emotion, the features it has classes on, the FAPs no feature observes."""
+        return [
+            {
+                "profile": lab,
+                "emotion": e,
+                "classes": [f.name for f, c in zip(FEATURES, self.classes[k]) if c],
+                "unobserved_faps": [fap_key(j) for j in self.unobserved[k]],
+            }
+            for k, (lab, e) in enumerate(zip(self.labels, self.classes_of))
+        ]
+
+
+def compile_profiles(
+    model: FeatureModel,
+    profiles: Sequence[Profile],
+    params: MembershipParams | None = None,
+    classes: str = "all",
+) -> ProfileSet:
+    """Carry ``profiles`` through the face's feature model into fuzzy classes (see the module docstring)."""
+    if classes not in CLASS_MODES:
+        raise ValueError(f"classes must be one of {', '.join(CLASS_MODES)}, got {classes!r}")
+    params = params or MembershipParams()
+    profiles = list(profiles)
+    if not profiles:
+        raise ValueError("no profiles to compare with: give at least one")
+    emo = [profile_class(p) for p in profiles]
+    order_keys = list(dict.fromkeys([e for e in EMOTIONS if e in emo] + emo))
+    if NEUTRAL in order_keys:
+        raise ValueError(f"a profile may not be called {NEUTRAL!r}: that class is the neutral face")
+    order = sorted(range(len(profiles)), key=lambda k: order_keys.index(emo[k]))
+    profiles = [profiles[k] for k in order]
+    emo = [emo[k] for k in order]
+    labels = _unique([profile_label(p) for p in profiles])
+    lo, hi = model.feature_ranges_many(profiles)
+    moved = np.stack([model.moved_features(p) for p in profiles]) & model.available
+    noise = np.array([params.noise_for(f.unit) for f in FEATURES])
+    avail = np.broadcast_to(model.available, lo.shape)
+    cls = avail.copy() if classes == "all" else moved.copy()
+    lo = np.where(avail, np.nan_to_num(lo), np.nan)
+    hi = np.where(avail, np.nan_to_num(hi), np.nan)
+    # the neutral row
+    lo = np.vstack([lo, np.where(model.available, 0.0, np.nan)])
+    hi = np.vstack([hi, np.where(model.available, 0.0, np.nan)])
+    cls = np.vstack([cls, model.available])
+    moved = np.vstack([moved, np.zeros(15, dtype=bool)])
+    m = margin_of(np.nan_to_num(lo), np.nan_to_num(hi), noise, params.rel_margin)
+    emotions = tuple(order_keys) + (NEUTRAL,)
+    counts = [emo.count(e) for e in order_keys] + [1]
+    starts = np.concatenate([[0], np.cumsum(counts)])
+    unobserved = tuple(model.unobserved_faps(p) for p in profiles) + ((),)
+    return ProfileSet(
+        tuple(profiles) + (None,), tuple(labels) + (NEUTRAL,), tuple(emo) + (NEUTRAL,), emotions,
+        lo, hi, m, cls, moved, unobserved, starts, classes, params,
+    )
+
+
+def _unique(labels: list[str]) -> list[str]:
+    seen: dict[str, int] = {}
+    out = []
+    for lab in labels:
+        n = seen.get(lab, 0) + 1
+        seen[lab] = n
+        out.append(lab if n == 1 else f"{lab} #{n}")
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class Beliefs:
+    """Beliefs of N frames: ``profile`` (N, K+1) incl. the neutral row, ``emotion`` (N, E+1) incl. neutral, ``decision`` (N,) index into ``emotions``."""
+
+    profile: np.ndarray
+    emotion: np.ndarray
+    decision: np.ndarray
+    observed: np.ndarray  #: (N, K+1) number of observed classes per row
+    pset: ProfileSet
+
+    @property
+    def emotions(self) -> tuple[str, ...]:
+        return self.pset.emotions
+
+    def decisions(self) -> list[str]:
+        return [self.pset.emotions[i] for i in self.decision]
+
+
+CHUNK_ELEMENTS = 1 << 18  # ~1 MB of float32 per chunk: stays in cache
+
+
+def profile_belief(features: np.ndarray, pset: ProfileSet) -> tuple[np.ndarray, np.ndarray]:
+    """Eqs. 10 and 8 for N frames and every row: ``(beliefs (N, K+1) float32, observed classes (N, K+1))``.
+
+    Geometric mean of the relevances over the observed classes (0 where none is observed).
+    """
+    F = np.ascontiguousarray(np.atleast_2d(features), dtype=np.float32)
+    N = F.shape[0]
+    K = len(pset)
+    out = np.empty((N, K), dtype=np.float32)
+    c, a, b = pset._c, pset._a, pset._b
+    step = max(1, CHUNK_ELEMENTS // (K * 15))
+    buf = np.empty((min(step, N), K, 15), dtype=np.float32)
+    for s in range(0, N, step):
+        x = F[s : s + step]
+        t = buf[: x.shape[0]]
+        np.subtract(x[:, None, :], c, out=t)
+        np.abs(t, out=t)
+        np.multiply(t, a, out=t)
+        np.subtract(b, t, out=t)
+        np.fmin(t, 1.0, out=t)  # NaN (unobserved) -> 1: the class drops out of the product
+        np.fmax(t, 0.0, out=t)
+        np.prod(t, axis=2, out=out[s : s + step])
+    observed = np.isfinite(F).astype(np.float32) @ pset._cls.T  # (N, K)
+    with np.errstate(divide="ignore"):
+        np.power(out, np.where(observed > 0, 1.0 / observed, 1.0).astype(np.float32), out=out)
+    out[observed == 0] = 0.0
+    return out, observed
+
+
+def emotion_belief(profile_beliefs: np.ndarray, pset: ProfileSet) -> np.ndarray:
+    """Eq. 9: b_i = max over emotion i's profiles, shape (N, E+1) (the neutral row is its own emotion)."""
+    return np.maximum.reduceat(profile_beliefs, pset.starts[:-1], axis=1)
+
+
+def decide(emotion_beliefs: np.ndarray, pset: ProfileSet) -> np.ndarray:
+    """Eq. 11: argmax over emotions, the neutral class winning ties; index into ``pset.emotions``."""
+    E = len(pset.emotions)
+    order = np.r_[E - 1, np.arange(E - 1)]  # neutral first: np.argmax keeps the first maximum
+    return order[np.argmax(emotion_beliefs[:, order], axis=1)]
+
+
+def batch_beliefs(features: np.ndarray, pset: ProfileSet) -> Beliefs:
+    """Eqs. 8-11 for N frames (N, 15) against every profile of ``pset``, vectorised."""
+    p, observed = profile_belief(features, pset)
+    b = emotion_belief(p, pset)
+    return Beliefs(p, b, decide(b, pset), observed, pset)
+
+
+def frame_beliefs(f: Sequence[float], pset: ProfileSet) -> tuple[dict[str, float], dict[str, float], str]:
+    """The same numbers for one frame, written out eq. by eq. (the reference for tests and the benchmark's baseline).
+
+    Returns ``(profile beliefs by label, emotion beliefs, decision)``.
+    """
+    profile_b: dict[str, float] = {}
+    for k, label in enumerate(pset.labels):
+        prod, n = 1.0, 0
+        for j in range(15):
+            x = float(f[j])
+            if not pset.classes[k, j] or x != x:  # no class, or the feature is unobserved
+                continue
+            prod *= float(relevance(x, pset.lo[k, j], pset.hi[k, j], pset.margin[k, j]))  # eq. 10, eq. 8
+            n += 1
+        profile_b[label] = prod ** (1.0 / n) if n else 0.0
+    emotion_b: dict[str, float] = {}
+    for label, e in zip(pset.labels, pset.classes_of):
+        emotion_b[e] = max(emotion_b.get(e, 0.0), profile_b[label])  # eq. 9
+    best = NEUTRAL
+    for e in pset.emotions:  # eq. 11, neutral wins ties
+        if emotion_b[e] > emotion_b[best]:
+            best = e
+    return profile_b, emotion_b, best

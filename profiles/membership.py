@@ -1,0 +1,84 @@
+"""Membership functions of the fuzzy classes (Sec. 5, Figure 6).
+
+Sec. 5 describes a fuzzy class A for each range of variation X = [lo, hi] by a
+membership function "shown in Figure 6"; the figure's shape is not in the
+text. emoface uses a **trapezoid**: 1 on the range, falling linearly to 0 over
+a margin on either side::
+
+    mu(x) = 1                            lo <= x <= hi
+          = 1 - (lo - x) / m             lo - m < x < lo
+          = 1 - (x - hi) / m             hi < x < hi + m
+          = 0                            otherwise
+
+**The margin** is ``m = max(rel_margin * (hi - lo), noise)``:
+
+- ``rel_margin = 0.5``: the support is the range widened by half its length on
+  each side, i.e. a trapezoid whose core is X and whose support is twice as
+  long, centred on the same midpoint c (the paper describes each class by c and
+  the length s of X; a slope proportional to s keeps the same fuzziness for
+  narrow and wide ranges, and a value at the range's edge plus half its length
+  is no longer "in" the profile). Table 5's ranges are mean +- one standard
+  deviation (eq. 1), so the support reaches two standard deviations.
+- ``noise``: a floor in FAP units (FAPU/1024 of the neutral face's distances)
+  for measurement noise, so that a degenerate range (``F37 in 0``, fear P(5))
+  or the neutral class [0, 0] still accepts a tracker's jitter. The default 32
+  is 1/32 of the reference distance (~0.3 mm on a 1 cm eye opening, ~1 px on a
+  30 px eye separation); raise it for noisy trackers (``noise={"IRISD": 100}``).
+
+Relevance (eq. 10) with singleton fuzzification is then the membership of the
+observed value itself: ``max{g ∩ A}`` where g is the singleton at x equals
+``mu_A(x)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+UNITS = ("IRISD", "ES", "ENS", "MNS", "MW")
+
+
+@dataclass(frozen=True)
+class MembershipParams:
+    """The trapezoid's margin: ``max(rel_margin * length, noise[unit])`` (see the module docstring)."""
+
+    rel_margin: float = 0.5
+    noise: float | Mapping[str, float] = 32.0
+    _per_unit: Mapping[str, float] = field(init=False, repr=False, compare=False, default=None)  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.rel_margin) and self.rel_margin >= 0):
+            raise ValueError(f"rel_margin must be >= 0, got {self.rel_margin!r}")
+        if isinstance(self.noise, Mapping):
+            bad = set(self.noise) - set(UNITS)
+            if bad:
+                raise ValueError(f"noise units {sorted(bad)} unknown: use {', '.join(UNITS)}")
+            per = {u: float(self.noise.get(u, 32.0)) for u in UNITS}
+        else:
+            per = {u: float(self.noise) for u in UNITS}
+        if any(not (np.isfinite(v) and v > 0) for v in per.values()):
+            raise ValueError(f"noise must be > 0 in every unit, got {per}")
+        object.__setattr__(self, "_per_unit", per)
+
+    def noise_for(self, unit: str) -> float:
+        return self._per_unit[unit]
+
+
+def margin(lo, hi, noise, rel_margin: float = 0.5):
+    """``max(rel_margin * (hi - lo), noise)``, elementwise."""
+    return np.maximum(rel_margin * (np.asarray(hi, dtype=float) - np.asarray(lo, dtype=float)), noise)
+
+
+def membership(x, lo, hi, margin):
+    """The trapezoid membership of ``x`` in [lo, hi] with ``margin`` (all broadcast); NaN where x is NaN."""
+    x = np.asarray(x, dtype=float)
+    d = np.maximum(np.maximum(np.asarray(lo) - x, x - np.asarray(hi)), 0.0)
+    out = np.clip(1.0 - d / np.asarray(margin, dtype=float), 0.0, 1.0)
+    return np.where(np.isnan(x), np.nan, out)
+
+
+def relevance(x, lo, hi, margin):
+    """Eq. 10 with singleton fuzzification: r = max{g ∩ A} = mu_A(x)."""
+    return membership(x, lo, hi, margin)
