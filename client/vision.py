@@ -367,39 +367,30 @@ def load_image(source: str | os.PathLike[str] | bytes, *, max_pixels: int = MAX_
 # --------------------------------------------------------------------------- analysis
 
 
+#: Image axes (x right, y down, z away from the camera) to MPEG-4's (x the face's left, y up, z forward):
+#: in a frontal, unmirrored photograph the face's left is the viewer's right, so only y and z flip.
+_TO_MPEG4 = np.array([1.0, -1.0, -1.0])
+
+
 def _track(neutral: np.ndarray, frames: np.ndarray, fps: float, frame_numbers: Sequence[int], notes: Sequence[str]):
     """A :class:`profiles.track.Track` of MPEG-4 feature points from MediaPipe landmarks (the analysis adapter's map)."""
-    from profiles import adapters
-    from profiles.track import Track
+    from profiles.adapters import track_from_mediapipe
 
-    points, neutral_fp = adapters.fdp_from_landmarks(np.asarray(neutral)[None], _mediapipe_map())
-    _, frames_fp = adapters.fdp_from_landmarks(np.asarray(frames), _mediapipe_map())
-    return Track.from_arrays(points, neutral_fp[0], frames_fp, fps=fps, frame_numbers=list(frame_numbers), notes=tuple(notes))
-
-
-def _mediapipe_map():
-    from profiles import adapters
-
-    mapping = dict(adapters.MEDIAPIPE_TO_FDP)
-    mapping.update(getattr(adapters, "MEDIAPIPE_IRIS_TO_FDP", {}))
-    return mapping
+    return track_from_mediapipe(np.asarray(neutral) * _TO_MPEG4, np.asarray(frames) * _TO_MPEG4, fps,
+                                frame_numbers=list(frame_numbers), notes=tuple(notes))
 
 
 def _blendshape_track(neutral: np.ndarray, scores: np.ndarray, fps: float, frame_numbers: Sequence[int]):
     """Track of the neutral face moved by the FAPs MediaPipe's blendshape scores stand for (the ARKit bridge)."""
-    from profiles import adapters
+    from profiles.adapters import MEDIAPIPE_IRIS_TO_FDP, fdp_from_landmarks
     from profiles.arkit import blendshapes_to_faps
     from profiles.track import Track
     from protocol.point_motion import displacements
 
-    points, neutral_fp = adapters.fdp_from_landmarks(np.asarray(neutral)[None], _mediapipe_map())
-    neutral_fp = neutral_fp[0]
+    points, neutral_fp = fdp_from_landmarks(np.asarray(neutral) * _TO_MPEG4, MEDIAPIPE_IRIS_TO_FDP)
     base = Track.from_arrays(points, neutral_fp, neutral_fp[None], fps=fps)
     faps = blendshapes_to_faps(np.atleast_2d(scores), strict=False)
     d = displacements(list(points), base.fapu, faps, mask=faps != 0, dim=neutral_fp.shape[1])
-    d[..., 1] *= -1  # image y points down
-    if d.shape[-1] == 3:
-        d[..., 2] *= -1  # MediaPipe z grows away from the camera; MPEG-4 z points forward
     return Track.from_arrays(points, neutral_fp, neutral_fp[None] + d, fps=fps, frame_numbers=list(frame_numbers),
                              notes=("feature points moved by the FAPs of MediaPipe's blendshape scores (ARKit bridge)",))
 
