@@ -1,30 +1,133 @@
-"""The FAP frame codec (SPEC.md §4-5): sans-I/O Encoder and Decoder. DRAFT: bodies landing next."""
+"""The FAP frame codec (SPEC.md §4-5): a sans-I/O :class:`Encoder` and :class:`Decoder`.
+
+The paper's "very low bit rate communication link" (Raouzaiou et al. 2002,
+Figure 1) between the expression synthesis and the predefined face model,
+built like MPEG-4 FBA's predictive FAP coding (quantised frames, intra frames
+that stand alone, predicted frames coded against the decoder's own
+reconstruction, adaptive arithmetic coding with models reset at intra frames;
+``shared/data/mpeg4/README.md`` §4) and extended with what faces do:
+
+- **hold / velocity / scaled-shape prediction** per frame: most FAPs hold still
+  (hold); a moving face keeps its speed (velocity); a synthesised expression is
+  one shape under one envelope, so a frame is predicted as a scale times the
+  largest frame seen since the intra frame (``scale``), the scale itself
+  extrapolated from the previous two frames and coded as a small correction;
+- **learned cross-FAP prediction**: each FAP's residual is predicted by the
+  residual of an earlier FAP of the same frame whose residuals matched it
+  before (left/right pairs F19/F20, F31/F32, F6/F7, inner/outer lip
+  contours...); the pairing is learned from the decoded past, so it costs no
+  side information and follows whatever face model the stream drives;
+- adaptive binary contexts per FAP (moved last frame or not, predicted or
+  not), a mask-changed flag (masks rarely change), an all-zero flag, and
+  nothing at all for FAPs outside the stream's FAP set.
+
+The encoder never emits a frame its decoder cannot read: both sides run the
+same state machine (:class:`_State`) and the same frame syntax
+(:func:`_frame_syntax`); the encoder's bits go through that syntax once more in
+the decoder's direction in the tests, and every message ends with a canonical
+range-coder termination the decoder re-checks (damage is detected).
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Iterable
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from protocol import messages as msgs
 from protocol.errors import ProtocolError
-from protocol.messages import LOW_LEVEL_FAPS, Message
+from protocol.framing import read_leb128, write_leb128
+from protocol.quantize import Q_MAX, check_fap_quant, dequantize, steps
+from protocol.rangecoder import Bit, RangeDecoder, RangeEncoder
+
+#: Frame messages count seq modulo this.
+SEQ_MOD = 1 << 14
+#: Largest frame index.
+MAX_INDEX = (1 << 31) - 1
+#: Fixed-point bits of the scale of the scaled-shape prediction.
+SCALE_BITS = 12
+#: Largest |scale| the encoder uses (in 1/4096 units).
+MAX_SCALE = 1 << 20
+#: Cross-FAP match scores saturate at this.
+SCORE_MAX = 15
+#: Exp-Golomb prefix limits (ones before the terminating zero).
+MAG_PREFIX_MAX = 20
+IDX_PREFIX_MAX = 26
+SCALE_PREFIX_MAX = 22
+#: Cross-FAP prediction: prior added to the energies, minimum R2 (of 256), clamp of residuals in the statistics.
+CROSS_PRIOR = 1
+R2_MIN = 64
+CROSS_CLAMP = 255
+CROSS_DECAY_AT = 1 << 20
+COPY_PRIOR = 4
+#: Contexts of the "more frames" flag: frames already in the message, capped.
+MORE_CTX = 8
+
+HOLD, VELOCITY, SCALE = 0, 1, 2
+MODE_NAMES = ("hold", "velocity", "scale")
+
+
+# ---------------------------------------------------------------- configuration and events
 
 
 @dataclass(frozen=True)
 class StreamConfig:
-    """Stream parameters, announced in the hello."""
+    """Stream parameters (the hello): frame rate, quantiser, FAP set, intra interval, grouping.
+
+    ``clamp`` (encoder side only, not sent): clamp values beyond ``Q_MAX`` steps
+    instead of rejecting them. NaN and infinities are always rejected.
+    """
 
     fps: float = 25.0
     fap_quant: int = 1
-    faps: tuple[int, ...] = LOW_LEVEL_FAPS
-    intra_interval: int = 50
+    faps: tuple[int, ...] = msgs.LOW_LEVEL_FAPS
+    intra_interval: int = 100
     frames_per_message: int = 1
     clamp: bool = False
+    channel: str | None = None
+
+    def __post_init__(self) -> None:
+        # the hello's checks are the stream's checks
+        h = self.hello()
+        object.__setattr__(self, "faps", h.faps)
+        object.__setattr__(self, "fps", float(h.fps))
+        check_fap_quant(self.fap_quant)
+
+    def hello(self) -> msgs.Hello:
+        return msgs.Hello(
+            version=msgs.PROTOCOL_VERSION,
+            fps=self.fps,
+            fap_quant=self.fap_quant,
+            faps=tuple(self.faps),
+            intra_interval=self.intra_interval,
+            frames_per_message=self.frames_per_message,
+            channel=self.channel,
+        )
+
+    @classmethod
+    def from_hello(cls, h: msgs.Hello) -> StreamConfig:
+        return cls(
+            fps=h.fps,
+            fap_quant=h.fap_quant,
+            faps=h.faps,
+            intra_interval=h.intra_interval,
+            frames_per_message=h.frames_per_message,
+            channel=h.channel,
+        )
+
+    @property
+    def fap_mask(self) -> np.ndarray:
+        """Bool (68,): the FAP set."""
+        m = np.zeros(68, dtype=bool)
+        m[[j - 1 for j in self.faps]] = True
+        return m
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Frame:
-    """A decoded frame: values where mask (0 elsewhere), held = every FAP's latest value."""
+    """A decoded frame. ``values`` = reconstruction where ``mask`` (0 elsewhere, as in a FapFile);
+    ``held`` = every FAP's latest value (what a face model shows)."""
 
     index: int
     time: float
@@ -32,15 +135,20 @@ class Frame:
     mask: np.ndarray
     held: np.ndarray
     intra: bool
+    mode: str = "intra"
 
 
 @dataclass(frozen=True)
 class Control:
-    message: Message
+    """A control message (Hello, End, Beliefs, Stats, Error, ...)."""
+
+    message: msgs.Message
 
 
 @dataclass(frozen=True)
 class Loss:
+    """Frame messages are missing (seq jumped); P frames are ignored until the next intra frame."""
+
     expected_seq: int
     got_seq: int
     messages_lost: int
@@ -48,15 +156,800 @@ class Loss:
 
 @dataclass(frozen=True)
 class Resynced:
+    """Decoding restarted at intra frame ``index`` after a loss or a damaged message."""
+
     index: int
     frames_lost: int
 
 
+Event = Frame | Control | Loss | Resynced
+
+
+# ---------------------------------------------------------------- shared state
+
+
+class _Models:
+    """Every adaptive binary model of the frame syntax (SPEC.md §5.3), reset at intra frames."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.reset()
+
+    def reset(self) -> None:
+        n = self.n
+        self.more = [Bit(f"more[{k}]") for k in range(MORE_CTX)]
+        self.imask = [Bit(f"imask[{c}]") for c in range(2)]
+        self.ival_zero = [Bit(f"ival.zero[{c}]") for c in range(2)]
+        self.ival_sign = [Bit(f"ival.sign[{c}]") for c in range(2)]
+        self.ival_mag = [Bit(f"ival.mag[{i}]") for i in range(MAG_PREFIX_MAX)]
+        self.step1 = Bit("step1")
+        self.step_mag = [Bit(f"step.mag[{i}]") for i in range(IDX_PREFIX_MAX)]
+        self.mask_changed = Bit("mask_changed")
+        self.toggle = [Bit(f"toggle[{c}]") for c in range(2)]
+        self.mode_scale = [Bit(f"mode.scale[{m}]") for m in range(3)]
+        self.mode_vel = [Bit(f"mode.velocity[{m}]") for m in range(3)]
+        self.scale_zero = Bit("scale.zero")
+        self.scale_sign = Bit("scale.sign")
+        self.scale_mag = [Bit(f"scale.mag[{i}]") for i in range(SCALE_PREFIX_MAX)]
+        self.all_zero = [Bit(f"all_zero[{m}]") for m in range(3)]
+        self.zero = [[Bit(f"zero[{p}][{c}]") for c in range(4)] for p in range(n)]
+        self.sign = [[Bit(f"sign[{p}][{c}]") for c in range(3)] for p in range(n)]
+        self.mag = [[Bit(f"mag[{p}][{i}]") for i in range(MAG_PREFIX_MAX)] for p in range(n)]
+
+
+class _State:
+    """What encoder and decoder both know after each frame (SPEC.md §5.2). Positions p index the FAP set."""
+
+    def __init__(self, faps: tuple[int, ...]) -> None:
+        self.faps = faps
+        self.n = len(faps)
+        self.models = _Models(self.n)
+        self.reset()
+
+    def reset(self) -> None:
+        n = self.n
+        self.models.reset()
+        self.held = [0] * n  # quantised reconstruction, position p
+        self.prev = [0] * n  # the reconstruction one frame earlier
+        self.prev2 = [0] * n  # two frames earlier
+        self.mask = [False] * n
+        self.last_nz = [0] * n  # 1 if the FAP's coded residual was non-zero in the previous P frame
+        self.sxy = np.zeros((n, n), dtype=np.int64)  # sum of c_j * c_k over P frames (c = clamped residual); diagonal = sum c^2
+        self.prev_e = [0] * n
+        self.shape = [0] * n
+        self.shape_norm = 0
+        self.last_mode = HOLD
+        self.index = -1
+
+    # -- cross-FAP prediction (SPEC.md §5.5)
+    def refs(self) -> list[int]:
+        """ref[j] = masked position k < j with the largest R2 = floor(256 sxy[j,k]^2 / ((sxx_k + L)(sxx_j + L))) >= R2_MIN
+        (ties: the largest k); -1 if none."""
+        n = self.n
+        out = [-1] * n
+        if n == 0:
+            return out
+        m = np.array(self.mask, dtype=bool)
+        d = np.diagonal(self.sxy) + CROSS_PRIOR
+        num = 256 * self.sxy * self.sxy
+        den = d[:, None] * d[None, :]
+        r2 = num // den
+        r2 = np.where(np.tril(m[:, None] & m[None, :], -1), r2, -1)
+        rev = r2[:, ::-1]
+        best_rev = rev.argmax(axis=1)
+        best = rev[np.arange(n), best_rev]
+        for j in range(n):
+            if m[j] and best[j] >= R2_MIN:
+                out[j] = n - 1 - int(best_rev[j])
+        return out
+
+    def cross_pred(self, j: int, k: int, ek: int) -> int:
+        """round(e_k * sxy[j,k] / sxx_k) = floor((2 e_k sxy + sxx_k) / (2 sxx_k)) (sxx_k > 0 when k is a reference)."""
+        den = int(self.sxy[k, k])
+        return (2 * ek * int(self.sxy[j, k]) + den) // (2 * den)
+
+    def update_scores(self, e: list[int]) -> None:
+        """After a P frame: sxy[j,k] += c_j c_k for masked j, k (c = e clamped to +-255); halve all when a diagonal >= 2^20."""
+        n = self.n
+        if n == 0:
+            return
+        m = np.array(self.mask, dtype=bool)
+        c = np.clip(np.array(e, dtype=np.int64), -CROSS_CLAMP, CROSS_CLAMP) * m
+        self.sxy += np.outer(c, c)
+        if np.diagonal(self.sxy).max() >= CROSS_DECAY_AT:
+            self.sxy >>= 1
+        self.prev_e = [int(x) if mk else 0 for x, mk in zip(e, m)]
+
+    def init_scores_intra(self, q: list[int]) -> None:
+        """Intra frame: FAPs with equal non-zero values start as copies of each other (sxy = sxx = COPY_PRIOR)."""
+        n = self.n
+        self.prev_e = [0] * n
+        m = np.array(self.mask, dtype=bool)
+        qv = np.array(q, dtype=np.int64)
+        eq = (qv[:, None] == qv[None, :]) & (qv[:, None] != 0) & m[:, None] & m[None, :]
+        self.sxy = eq.astype(np.int64) * COPY_PRIOR
+
+    # -- scaled-shape prediction
+    def gain(self, x: list[int]) -> int:
+        """floor((4096 * sum x_p S_p + floor(N/2)) / N), N = sum S_p^2 (0 if N = 0). Exact integers."""
+        num = 0
+        den = 0
+        for xs, s in zip(x, self.shape):
+            if s:
+                num += xs * s
+                den += s * s
+        if den == 0:
+            return 0
+        return ((num << SCALE_BITS) + den // 2) // den
+
+    def predicted_scale(self) -> int:
+        """Quadratic extrapolation of the gains of the last three frames: 3 g1 - 3 g2 + g3."""
+        return 3 * self.gain(self.held) - 3 * self.gain(self.prev) + self.gain(self.prev2)
+
+    def scale_unit(self) -> int:
+        """Resolution of the coded scale: max(1, floor(4096 / (2 max|S|))): finer would code bits no FAP can see."""
+        m = max((abs(v) for v in self.shape), default=0)
+        return max(1, (1 << SCALE_BITS) // (2 * m)) if m else 1
+
+    def base(self, mode: int, scale: int) -> list[int]:
+        if mode == HOLD:
+            return list(self.held)
+        if mode == VELOCITY:
+            return [max(-Q_MAX, min(Q_MAX, 2 * h - p)) for h, p in zip(self.held, self.prev)]
+        half = 1 << (SCALE_BITS - 1)
+        return [(scale * s + half) >> SCALE_BITS for s in self.shape]
+
+    def commit(self, q: list[int]) -> None:
+        """The frame's reconstruction becomes held; the shape follows the largest frame (L1 norm)."""
+        self.prev2 = self.prev
+        self.prev = self.held
+        self.held = list(q)
+        norm = sum(abs(v) for v in self.held)
+        if norm > self.shape_norm:
+            self.shape = list(self.held)
+            self.shape_norm = norm
+
+
+# ---------------------------------------------------------------- the frame syntax (one function, both directions)
+
+
+class _EncIO:
+    __slots__ = ("rc",)
+
+    def __init__(self, rc: RangeEncoder) -> None:
+        self.rc = rc
+
+    def bit(self, model: Bit, value: int) -> int:
+        self.rc.encode(value, model)
+        return value
+
+    def bypass(self, value: int, nbits: int) -> int:
+        self.rc.encode_bypass(value, nbits)
+        return value
+
+
+class _CostIO:
+    """Estimates the bits of a syntax run from the models' current state, changing nothing."""
+
+    __slots__ = ("bits",)
+
+    def __init__(self) -> None:
+        self.bits = 0.0
+
+    def bit(self, model: Bit, value: int) -> int:
+        self.bits += model.cost(value)
+        return value
+
+    def bypass(self, value: int, nbits: int) -> int:
+        self.bits += nbits
+        return value
+
+
+class _DecIO:
+    __slots__ = ("rc",)
+
+    def __init__(self, rc: RangeDecoder) -> None:
+        self.rc = rc
+
+    def bit(self, model: Bit, value: int | None = None) -> int:
+        return self.rc.decode(model)
+
+    def bypass(self, value: int | None, nbits: int) -> int:
+        return self.rc.decode_bypass(nbits)
+
+
+def _unsigned(io, models: list[Bit], value: int | None, limit: int, what: str) -> int:
+    """Exp-Golomb order 0 of value >= 0: n = bitlen(value+1)-1 ones (adaptive), a zero, n bypass bits."""
+    if value is not None:
+        v1 = value + 1
+        n = v1.bit_length() - 1
+        if n >= limit:
+            raise ProtocolError(f"{what} {value} is too large to code")
+        for i in range(n):
+            io.bit(models[i], 1)
+        if n < limit:
+            io.bit(models[n], 0)
+        if n:
+            io.bypass(v1 - (1 << n), n)
+        return value
+    n = 0
+    while io.bit(models[n]):
+        n += 1
+        if n >= limit:
+            raise ProtocolError(f"damaged frame message: {what} prefix longer than {limit - 1} bits")
+    low = io.bypass(None, n) if n else 0
+    return (1 << n) + low - 1
+
+
+def _signed(io, zero: Bit, sign: Bit, mag: list[Bit], value: int | None, what: str) -> int:
+    nz = io.bit(zero, None if value is None else int(value != 0))
+    if not nz:
+        return 0
+    neg = io.bit(sign, None if value is None else int(value < 0))
+    m = _unsigned(io, mag, None if value is None else abs(value) - 1, len(mag), what)
+    return -(m + 1) if neg else m + 1
+
+
+@dataclass
+class _Target:
+    """What the encoder wants a frame to be (positions of the FAP set)."""
+
+    q: list[int]
+    mask: list[bool]
+    step: int = 1
+    mode: int = HOLD
+    scale: int = 0
+
+
+def _intra_syntax(io, st: _State, tgt: _Target | None) -> list[int]:
+    """Intra frame (models already reset): mask bits, then values predicted by the previous masked value."""
+    md = st.models
+    prev_bit = 1
+    mask = []
+    for p in range(st.n):
+        b = io.bit(md.imask[prev_bit], None if tgt is None else int(tgt.mask[p]))
+        mask.append(bool(b))
+        prev_bit = b
+    st.mask = mask
+    q = [0] * st.n
+    last = 0
+    for p in range(st.n):
+        if not mask[p]:
+            continue
+        c = int(last != 0)
+        d = _signed(io, md.ival_zero[c], md.ival_sign[c], md.ival_mag, None if tgt is None else tgt.q[p] - last, "intra value")
+        v = last + d
+        if abs(v) > Q_MAX:
+            raise ProtocolError(f"damaged frame message: F{st.faps[p]} decodes to {v} steps, beyond {Q_MAX}")
+        q[p] = v
+        last = v
+    return q
+
+
+def _p_syntax(io, st: _State, tgt: _Target | None) -> tuple[list[int], int, int]:
+    """P frame: index step, mask change, mode, scale, residuals (SPEC.md §5.4). Returns (q, step, mode)."""
+    md = st.models
+    enc = tgt is not None
+    # index step
+    if io.bit(md.step1, None if not enc else int(tgt.step == 1)):
+        step = 1
+    else:
+        step = 2 + _unsigned(io, md.step_mag, None if not enc else tgt.step - 2, IDX_PREFIX_MAX, "frame index step")
+    # mask
+    mask = list(st.mask)
+    changed = io.bit(md.mask_changed, None if not enc else int(tgt.mask != st.mask))
+    if changed:
+        prev_t = 0
+        for p in range(st.n):
+            t = io.bit(md.toggle[prev_t], None if not enc else int(tgt.mask[p] != st.mask[p]))
+            if t:
+                mask[p] = not mask[p]
+            prev_t = t
+    # mode
+    lm = st.last_mode
+    if io.bit(md.mode_scale[lm], None if not enc else int(tgt.mode == SCALE)):
+        mode = SCALE
+    elif io.bit(md.mode_vel[lm], None if not enc else int(tgt.mode == VELOCITY)):
+        mode = VELOCITY
+    else:
+        mode = HOLD
+    scale = 0
+    if mode == SCALE:
+        a_pred = st.predicted_scale()
+        unit = st.scale_unit()
+        if enc and (tgt.scale - a_pred) % unit:
+            raise ProtocolError("scale not on the coded grid")  # the encoder only proposes grid points
+        da = _signed(io, md.scale_zero, md.scale_sign, md.scale_mag, None if not enc else (tgt.scale - a_pred) // unit, "scale correction")
+        scale = a_pred + da * unit
+        if abs(scale) > MAX_SCALE:
+            raise ProtocolError(f"damaged frame message: scale {scale} beyond {MAX_SCALE}")
+    base = st.base(mode, scale)
+    # residuals, with the cross-FAP references computed on the new mask
+    saved_mask = st.mask
+    st.mask = mask
+    refs = st.refs()
+    st.mask = saved_mask
+    q = list(st.held)
+    e = [0] * st.n
+    order = [p for p in range(st.n) if mask[p]]
+    if enc:
+        e_t = {p: tgt.q[p] - base[p] for p in order}
+        d_t = {p: e_t[p] - (st.cross_pred(p, refs[p], e_t[refs[p]]) if refs[p] >= 0 else 0) for p in order}
+        all_zero = int(all(v == 0 for v in d_t.values()))
+    else:
+        d_t = None
+        all_zero = None
+    all_zero = io.bit(md.all_zero[mode], all_zero)
+    nz = [0] * st.n
+    for p in order:
+        r = refs[p]
+        pred = st.cross_pred(p, r, e[r]) if r >= 0 else 0
+        if all_zero:
+            d = 0
+        else:
+            c = (2 if pred else 0) + st.last_nz[p]
+            sc = 0 if pred == 0 else (1 if pred > 0 else 2)
+            d = _signed(io, md.zero[p][c], md.sign[p][sc], md.mag[p], None if not enc else d_t[p], "residual")
+        e[p] = pred + d
+        v = base[p] + e[p]
+        if abs(v) > Q_MAX:
+            raise ProtocolError(f"damaged frame message: F{st.faps[p]} decodes to {v} steps, beyond {Q_MAX}")
+        q[p] = v
+        nz[p] = int(d != 0)
+    return q, step, mode, e, mask, nz
+
+
+def _apply_p(st: _State, q, step, mode, e, mask, nz) -> None:
+    st.mask = mask
+    for p in range(st.n):
+        if mask[p]:
+            st.last_nz[p] = nz[p]
+    st.update_scores(e)
+    st.commit(q)
+    st.last_mode = mode
+    st.index += step
+
+
+def _apply_intra(st: _State, q: list[int], index: int) -> None:
+    st.init_scores_intra(q)
+    st.prev2 = list(q)
+    st.prev = list(q)
+    st.held = list(q)
+    st.shape = list(q)
+    st.shape_norm = sum(abs(v) for v in q)
+    st.index = index
+
+
+# ---------------------------------------------------------------- encoder
+
+
+def _check_values(values, mask, cfg: StreamConfig):
+    v = np.asarray(values, dtype=np.float64)
+    if v.shape != (68,):
+        raise ProtocolError(f"a frame is 68 FAP values (FAP 1..68), got shape {v.shape}")
+    if mask is None:
+        m = cfg.fap_mask
+    else:
+        m = np.asarray(mask)
+        if m.shape != (68,):
+            raise ProtocolError(f"a frame mask is 68 booleans (FAP 1..68), got shape {m.shape}")
+        m = m.astype(bool)
+        outside = m & ~cfg.fap_mask
+        if outside.any():
+            js = [int(j) + 1 for j in np.flatnonzero(outside)]
+            raise ProtocolError(f"frame masks FAP(s) {js} outside the stream's FAP set {list(cfg.faps)}")
+    sel = v[m]
+    bad = ~np.isfinite(sel)
+    if bad.any():
+        j = int(np.flatnonzero(m)[np.flatnonzero(bad)[0]]) + 1
+        raise ProtocolError(f"F{j} value is {sel[bad][0]!r}: FAP values must be finite numbers")
+    x = np.where(m, v, 0.0) / steps(cfg.fap_quant)
+    q = np.sign(x) * np.floor(np.abs(x) + 0.5)
+    over = np.abs(q) > Q_MAX
+    if over.any():
+        if not cfg.clamp:
+            j = int(np.flatnonzero(over)[0]) + 1
+            raise ProtocolError(
+                f"F{j} value {v[j - 1]:g} is {int(q[j - 1])} quantisation steps of {steps(cfg.fap_quant)[j - 1]:g}; "
+                f"the codec carries at most {Q_MAX} steps (raise fap_quant, or clamp)"
+            )
+        q = np.clip(q, -Q_MAX, Q_MAX)
+    return q.astype(np.int64), m
+
+
 class Encoder:
-    def __init__(self, config: StreamConfig) -> None:
-        raise NotImplementedError("landing")
+    """One channel's encoder: feed FAP frames, get websocket messages (bytes) to send to every subscriber.
+
+    >>> enc = Encoder(StreamConfig(faps=(3, 19, 20)))
+    >>> msgs_out = [enc.hello()] + enc.encode(np.zeros(68))
+    """
+
+    def __init__(self, config: StreamConfig | None = None, *, trace: list | None = None) -> None:
+        self.config = config or StreamConfig()
+        cfg = self.config
+        self._pos = np.array([j - 1 for j in cfg.faps], dtype=np.int64)
+        self._st = _State(cfg.faps)
+        self._seq = 0
+        self._rc: RangeEncoder | None = None
+        self._msg_header = b""
+        self._in_msg = 0
+        self._since_intra: list[bytes] = []
+        self._frames_since_intra = 0
+        self._force_intra = True
+        self._trace = trace
+        self._last_index: int | None = None
+        self.frames = 0
+        self.bytes_out = 0
+        self.messages = 0
+        self.intra_frames = 0
+        self.mode_counts = {name: 0 for name in ("intra",) + MODE_NAMES}
+
+    # -- public
+    def hello(self) -> bytes:
+        """The hello control message (send it first to every subscriber)."""
+        return msgs.encode_message(self.config.hello())
+
+    @property
+    def seq(self) -> int:
+        """The seq number of the next frame message."""
+        return self._seq
+
+    @property
+    def frame_index(self) -> int | None:
+        return self._last_index
+
+    @property
+    def reconstruction(self) -> np.ndarray:
+        """FAP values (68,) every decoder holds after the last encoded frame."""
+        q = np.zeros(68, dtype=np.int64)
+        q[self._pos] = self._st.held
+        return dequantize(q, self.config.fap_quant)
+
+    @property
+    def stats(self) -> dict:
+        return {
+            "frames": self.frames,
+            "messages": self.messages,
+            "bytes": self.bytes_out,
+            "intra_frames": self.intra_frames,
+            "modes": dict(self.mode_counts),
+        }
+
+    def request_intra(self) -> None:
+        """Make the next frame an intra frame (it starts a new message)."""
+        self._force_intra = True
+
+    def encode(self, values, mask=None, index: int | None = None) -> list[bytes]:
+        """Encode one frame; returns the frame messages completed by it (0, 1 or 2).
+
+        ``values[j-1]`` is FAP j in FAP units; ``mask`` (bool (68,)) the FAPs the
+        frame carries (None: the whole FAP set). ``index`` is the frame number
+        (None: previous + 1, or 0 for the first); it must increase. Bad input
+        raises :class:`ProtocolError` and changes nothing.
+        """
+        cfg = self.config
+        qfull, mfull = _check_values(values, mask, cfg)
+        if index is None:
+            index = 0 if self._last_index is None else self._last_index + 1
+        if isinstance(index, bool) or not isinstance(index, (int, np.integer)):
+            raise ProtocolError(f"frame index must be an integer, got {index!r}")
+        index = int(index)
+        if not 0 <= index <= MAX_INDEX:
+            raise ProtocolError(f"frame index {index} out of range 0..{MAX_INDEX}")
+        if self._last_index is not None and index <= self._last_index:
+            raise ProtocolError(f"frame index {index} does not follow {self._last_index}: indices must increase")
+        q = [int(x) for x in qfull[self._pos]]
+        m = [bool(x) for x in mfull[self._pos]]
+        out: list[bytes] = []
+        intra = self._force_intra or self._frames_since_intra >= cfg.intra_interval
+        if intra:
+            out += self._close()
+            self._start_message(intra=True, index=index)
+            self._st.reset()
+            io = _EncIO(self._rc)
+            _intra_syntax(io, self._st, _Target(q=q, mask=m))
+            _apply_intra(self._st, q, index)
+            self._force_intra = False
+            self._frames_since_intra = 1
+            self._since_intra = []
+            self.intra_frames += 1
+            self.mode_counts["intra"] += 1
+        else:
+            if self._rc is None:
+                self._start_message(intra=False, index=index)
+            else:
+                self._rc.encode(1, self._st.models.more[min(self._in_msg, MORE_CTX - 1)])
+            tgt = self._choose(q, m, index - self._st.index)
+            io = _EncIO(self._rc)
+            res = _p_syntax(io, self._st, tgt)
+            if any(res[0][p] != q[p] for p in range(len(q)) if m[p]):  # pragma: no cover - by construction
+                raise AssertionError("encoder reconstruction differs from its target")
+            _apply_p(self._st, *res)
+            self._frames_since_intra += 1
+            self.mode_counts[MODE_NAMES[tgt.mode]] += 1
+        self._in_msg += 1
+        self._last_index = index
+        self.frames += 1
+        if self._in_msg >= cfg.frames_per_message:
+            out += self._close()
+        return out
+
+    def flush(self) -> list[bytes]:
+        """Emit the frames waiting to fill a message (end of a burst, a timer, before end)."""
+        return self._close()
+
+    def join_state(self) -> list[bytes]:
+        """What a subscriber joining now needs: [hello, the last intra message, every frame message since].
+
+        The bytes are the ones already sent (same seq numbers): no re-encoding,
+        at most ``intra_interval`` frames. Frames still waiting to fill a message
+        are not included (they arrive in the next live message).
+        """
+        return [self.hello()] + list(self._since_intra)
+
+    def end(self, reason: str = "end") -> list[bytes]:
+        """Flush, then the end control message."""
+        return self._close() + [msgs.encode_message(msgs.End(reason=reason, frames=self.frames))]
+
+    # -- internals
+    def _start_message(self, intra: bool, index: int) -> None:
+        self._rc = RangeEncoder(self._trace)
+        head = (0x4000 if intra else 0) | self._seq
+        self._msg_header = head.to_bytes(2, "big") + (write_leb128(index) if intra else b"")
+        self._in_msg = 0
+
+    def _close(self) -> list[bytes]:
+        if self._rc is None:
+            return []
+        self._rc.encode(0, self._st.models.more[min(self._in_msg, MORE_CTX - 1)])
+        data = self._msg_header + self._rc.finish()
+        self._rc = None
+        self._in_msg = 0
+        self._seq = (self._seq + 1) % SEQ_MOD
+        self._since_intra.append(data)
+        self.messages += 1
+        self.bytes_out += len(data)
+        return [data]
+
+    def _choose(self, q: list[int], m: list[bool], step: int) -> _Target:
+        """Pick the mode (and scale) with the fewest estimated bits."""
+        st = self._st
+        best: _Target | None = None
+        best_bits = float("inf")
+        for mode, scale in self._candidates(q, m):
+            tgt = _Target(q=q, mask=m, step=step, mode=mode, scale=scale)
+            cio = _CostIO()
+            try:
+                _p_syntax(cio, st, tgt)
+            except ProtocolError:
+                continue
+            if cio.bits < best_bits:
+                best, best_bits = tgt, cio.bits
+        if best is None:  # pragma: no cover - hold can always code any frame
+            raise AssertionError("no prediction mode can code the frame")
+        return best
+
+    def _candidates(self, q: list[int], m: list[bool]):
+        st = self._st
+        yield HOLD, 0
+        yield VELOCITY, 0
+        if st.shape_norm == 0:
+            return
+        a_pred = st.predicted_scale()
+        unit = st.scale_unit()
+        lo, hi = -MAX_SCALE, MAX_SCALE
+        half = 1 << (SCALE_BITS - 1)
+        one = 1 << SCALE_BITS
+        num = den = 0
+        for p in range(st.n):
+            s = st.shape[p]
+            if not m[p] or s == 0:
+                continue
+            num += q[p] * s
+            den += s * s
+            # (a*s + half) >> 12 == q  <=>  q*4096 - half <= a*s < (q+1)*4096 - half
+            a_lo, a_hi = q[p] * one - half, (q[p] + 1) * one - half  # a*s in [a_lo, a_hi)
+            if s > 0:
+                lo = max(lo, -(-a_lo // s))
+                hi = min(hi, -(-a_hi // s) - 1)
+            else:
+                s2 = -s  # a*s in [a_lo, a_hi) <=> a*s2 in (-a_hi, -a_lo]
+                lo = max(lo, (-a_hi) // s2 + 1)
+                hi = min(hi, (-a_lo) // s2)
+        cands = {a_pred}
+        if lo <= hi:  # grid points a_pred + k*unit inside [lo, hi], nearest to a_pred
+            k_lo = -((a_pred - lo) // unit)  # ceil((lo - a_pred) / unit)
+            k_hi = (hi - a_pred) // unit
+            if k_lo <= k_hi:
+                cands.add(a_pred + unit * min(max(0, k_lo), k_hi))
+        if den:
+            ls = ((num << SCALE_BITS) + den // 2) // den
+            cands.add(a_pred + unit * ((ls - a_pred + unit // 2) // unit))
+        for a in sorted(cands):
+            if abs(a) <= MAX_SCALE:
+                yield SCALE, a
+
+
+# ---------------------------------------------------------------- decoder
 
 
 class Decoder:
-    def __init__(self, versions: tuple[int, ...] = (1,)) -> None:
-        raise NotImplementedError("landing")
+    """Feed it every websocket message of a stream; it returns events (sans-I/O).
+
+    :meth:`receive` raises :class:`ProtocolError` for a malformed or damaged
+    message; the decoder then drops predicted frames until the next intra frame
+    (reported by a :class:`Resynced` event) and can be called again.
+    """
+
+    def __init__(self, versions: tuple[int, ...] = msgs.SUPPORTED_VERSIONS) -> None:
+        self.versions = tuple(versions)
+        self.config: StreamConfig | None = None
+        self._st: _State | None = None
+        self._pos = np.zeros(0, dtype=np.int64)
+        self.synced = False
+        self._expected_seq: int | None = None
+        self._lost = False  # a loss or damage happened since the last decoded frame
+        self._last_index: int | None = None
+        self.frames = 0
+        self.skipped_messages = 0
+
+    def receive(self, data: bytes) -> list[Event]:
+        if not isinstance(data, (bytes, bytearray, memoryview)):
+            raise ProtocolError(f"a message is bytes, got {type(data).__name__}")
+        data = bytes(data)
+        if not data:
+            raise ProtocolError("empty message: neither a control message nor a frame message")
+        if msgs.is_control(data):
+            message = msgs.decode_message(data)
+            if isinstance(message, msgs.Hello):
+                if message.version not in self.versions:
+                    raise ProtocolError(f"hello declares protocol version {message.version}; this decoder reads {list(self.versions)}")
+                self._start(StreamConfig.from_hello(message))
+            return [Control(message)]
+        if data[0] & 0x80:
+            raise ProtocolError(
+                f"unknown message kind: first byte 0x{data[0]:02x} is neither a msgpack map (control) nor 0x00-0x7f (frame message)"
+            )
+        if self.config is None:
+            raise ProtocolError("frame message before the hello: a stream starts with a hello control message")
+        if len(data) < 2:
+            raise ProtocolError("frame message of 1 byte: the header is 2 bytes")
+        head = int.from_bytes(data[:2], "big")
+        intra = bool(head & 0x4000)
+        seq = head & (SEQ_MOD - 1)
+        events: list[Event] = []
+        if self._expected_seq is not None and seq != self._expected_seq:
+            lost = (seq - self._expected_seq) % SEQ_MOD
+            events.append(Loss(self._expected_seq, seq, lost))
+            self.synced = False
+            self._lost = True
+        self._expected_seq = (seq + 1) % SEQ_MOD
+        if not intra and not self.synced:
+            self.skipped_messages += 1
+            return events
+        try:
+            frames = self._decode(data, intra)
+        except ProtocolError:
+            self.synced = False
+            self._lost = True
+            raise
+        except (IndexError, ValueError, OverflowError) as exc:  # pragma: no cover - defensive: never escape as non-protocol
+            self.synced = False
+            self._lost = True
+            raise ProtocolError(f"damaged frame message: {exc}") from None
+        if intra and self._lost and frames:
+            gap = frames[0].index - (self._last_index + 1) if self._last_index is not None else 0
+            events.append(Resynced(frames[0].index, max(gap, 0)))
+        self._lost = False
+        self.synced = True
+        if frames:
+            self._last_index = frames[-1].index
+        self.frames += len(frames)
+        events.extend(frames)
+        return events
+
+    def _start(self, cfg: StreamConfig) -> None:
+        self.config = cfg
+        self._st = _State(cfg.faps)
+        self._pos = np.array([j - 1 for j in cfg.faps], dtype=np.int64)
+        self.synced = False
+        self._expected_seq = None
+        self._lost = False
+        self._last_index = None
+
+    def _decode(self, data: bytes, intra: bool) -> list[Frame]:
+        cfg = self.config
+        st = self._st
+        pos = 2
+        if intra:
+            index, pos = read_leb128(data, 2)
+            if index > MAX_INDEX:
+                raise ProtocolError(f"intra frame index {index} beyond {MAX_INDEX}")
+            if self._last_index is not None and index <= self._last_index:
+                raise ProtocolError(f"intra frame index {index} does not follow {self._last_index}: indices must increase")
+        # decode in place: if the message turns out damaged, the decoder is marked unsynced and the next
+        # intra frame resets all of this state; frames are only emitted once the whole message checks out
+        work = st
+        rc = RangeDecoder(data, pos)
+        io = _DecIO(rc)
+        raw: list[tuple[int, list[int], list[bool], bool, str]] = []
+        k = 0
+        while True:
+            if k == 0 and intra:
+                work.reset()
+                q = _intra_syntax(io, work, None)
+                _apply_intra(work, q, index)
+                raw.append((index, q, list(work.mask), True, "intra"))
+            else:
+                res = _p_syntax(io, work, None)
+                _apply_p(work, *res)
+                if work.index > MAX_INDEX:
+                    raise ProtocolError(f"damaged frame message: frame index {work.index} beyond {MAX_INDEX}")
+                raw.append((work.index, list(work.held), list(work.mask), False, MODE_NAMES[res[2]]))
+            k += 1
+            more = io.bit(work.models.more[min(k, MORE_CTX - 1)])
+            if not more:
+                break
+            if k >= cfg.frames_per_message:
+                raise ProtocolError(
+                    f"damaged frame message: more than frames_per_message = {cfg.frames_per_message} frames"
+                )
+        rc.finish(pos)
+        self._st = work
+        out = []
+        fq = cfg.fap_quant
+        for index, q, mask, is_intra, mode in raw:
+            held = np.zeros(68, dtype=np.int64)
+            held[self._pos] = q
+            m = np.zeros(68, dtype=bool)
+            m[self._pos] = mask
+            hv = dequantize(held, fq)
+            out.append(Frame(index=index, time=index / cfg.fps, values=np.where(m, hv, 0.0), mask=m, held=hv, intra=is_intra, mode=mode))
+        return out
+
+
+# ---------------------------------------------------------------- whole streams
+
+
+def encode_fapfile(f, config: StreamConfig | None = None) -> list[bytes]:
+    """hello + frame messages + end for a :class:`protocol.fapfile.FapFile`.
+
+    The FAP set is the FAPs the file carries (FAPs 1 and 2 are rejected); frame
+    numbers become frame indices.
+    """
+    faps = tuple(f.faps)
+    high = [j for j in faps if j < 3]
+    if high:
+        raise ProtocolError(f"the file carries high-level FAP(s) {high} (viseme/expression); the codec carries FAPs 3..68")
+    if config is None:
+        config = StreamConfig(fps=f.fps, faps=faps)
+    enc = Encoder(config)
+    out = [enc.hello()]
+    for i in range(len(f)):
+        try:
+            out += enc.encode(f.values[i], f.mask[i], index=int(f.frame_numbers[i]))
+        except ProtocolError as exc:
+            raise ProtocolError(f"frame {int(f.frame_numbers[i])}: {exc}") from None
+    out += enc.end()
+    return out
+
+
+def decode_stream(messages_in: Iterable[bytes], name: str = "emoface"):
+    """Decode a whole stream (hello first) into a :class:`protocol.fapfile.FapFile` of the reconstructed values."""
+    from protocol.fapfile import FapFile
+
+    dec = Decoder()
+    frames: list[Frame] = []
+    for i, m in enumerate(messages_in):
+        try:
+            for ev in dec.receive(m):
+                if isinstance(ev, Frame):
+                    frames.append(ev)
+        except ProtocolError as exc:
+            raise ProtocolError(f"message {i}: {exc}") from None
+    if dec.config is None:
+        raise ProtocolError("the stream has no hello message")
+    values = np.array([fr.values for fr in frames]).reshape(len(frames), 68)
+    mask = np.array([fr.mask for fr in frames]).reshape(len(frames), 68)
+    numbers = np.array([fr.index for fr in frames], dtype=np.int64)
+    return FapFile(fps=dec.config.fps, values=values, mask=mask, frame_numbers=numbers, name=name)

@@ -146,7 +146,7 @@ class Hello(Message):
     fps: float = 25.0
     fap_quant: int = 1
     faps: tuple[int, ...] = LOW_LEVEL_FAPS
-    intra_interval: int = 50
+    intra_interval: int = 100
     frames_per_message: int = 1
     channel: str | None = None
 
@@ -397,7 +397,7 @@ def decode_message(data: bytes) -> Message:
     if not is_control(data):
         raise ProtocolError("not a control message: a control message is a msgpack map (first byte 0x80-0x8f, 0xde or 0xdf)")
     try:
-        obj = msgpack.unpackb(data, raw=False, strict_map_key=True, use_list=True, max_buffer_size=MAX_CONTROL_BYTES)
+        obj = msgpack.unpackb(data, raw=False, strict_map_key=True, use_list=True)
     except msgpack.ExtraData:
         raise ProtocolError("control message has bytes after its msgpack map") from None
     except (ValueError, TypeError, msgpack.UnpackException, UnicodeDecodeError, RecursionError) as exc:
