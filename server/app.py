@@ -73,6 +73,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app.include_router(routes_rest.router)
     app.include_router(routes_channels.router)
+    try:  # POST /analyze/image (the vision extra's routes, another module of server/)
+        from server import routes_vision
+    except ImportError:
+        routes_vision = None
+    if routes_vision is not None:
+        app.include_router(routes_vision.router)
 
     web = pathlib.Path(settings.web_dir) if settings.web_dir else WEB_DIR
     if (web / "index.html").is_file():

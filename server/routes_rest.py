@@ -64,7 +64,7 @@ def get_synthesize(
     onset: float = Query(TIMING_DEFAULTS["onset"], ge=0, le=60, description="seconds from neutral to the expression"),
     apex: float = Query(TIMING_DEFAULTS["apex"], ge=0, le=3600, description="seconds the expression is held"),
     offset: float = Query(TIMING_DEFAULTS["offset"], ge=0, le=60, description="seconds back to neutral"),
-    format: Literal["json", "fap"] = Query("json", description="json: the object of `emoface synth --json`; fap: the animation as an MPEG-4 .fap file"),
+    format: Literal["json", "fap", "arkit"] = Query("json", description="json: the object of `emoface synth --json`; fap: the animation as an MPEG-4 .fap file; arkit: plus ARKit blendshape coefficients"),
 ):
     service = _service(request)
     result = synthesize_word(service, word, profile, intensity, seed)
@@ -77,7 +77,12 @@ def get_synthesize(
 
         name = result.word.word.replace(" ", "_")
         return PlainTextResponse(format_fap(fapfile), media_type="text/plain", headers={"Content-Disposition": f'attachment; filename="{name}.fap"'})
-    out = result.to_json()
+    if format == "arkit":
+        from server.routes_vision import arkit_synthesis
+
+        out = arkit_synthesis(result, fps=fps, onset=onset, apex=apex, offset=offset)
+    else:
+        out = result.to_json()
     out["profile"] = {"name": result.profile.name, "index": result.profile.index, "requested": profile}
     out["intensity"] = result.intensity
     out["seed"] = result.seed
