@@ -56,10 +56,20 @@ _LOWER = {name.lower(): name for name in ARKIT_BLENDSHAPES}
 RIDGE = 1e-3
 #: Cost of each unit of coefficient in that fit (an L1 term: prefers few shapes over cancelling pairs).
 SPARSITY = 2e-3
-#: Weight of a FAP the frame does not carry (its target is 0, the neutral face) against 1 for a carried one.
-#: The paper's profiles name only the FAPs Table 3 observes (joy raises the upper lip by F4 and says nothing of
-#: F8/F9), so an uncarried FAP is "not specified" rather than "held at neutral": it pulls weakly.
+#: Weight of a FAP the frame does not carry (its target is 0, the neutral face) against 1 for a carried one,
+#: for FAPs no Table 3 feature observes. The paper's profiles name only FAPs Table 3 observes (joy raises the
+#: upper lip by F4 and says nothing of F8/F9), so such an uncarried FAP is "not specified" rather than "held at
+#: neutral": it pulls weakly. An uncarried FAP that Table 3 does observe (F5 beside anger's F4) is held at
+#: neutral with full weight: the analysis reads it, and a profile that leaves it out expects it still.
 ABSENT_WEIGHT = 0.05
+
+
+@cache
+def observed_faps() -> frozenset[int]:
+    """FAPs some Table 3 feature observes (Raouzaiou et al. 2002, Table 3 via profiles.tables.features)."""
+    from profiles.tables import features
+
+    return frozenset(j for f in features() for j in f.faps)
 
 
 class ArkitError(ValueError):
@@ -230,10 +240,11 @@ def faps_to_blendshapes(
     ``values`` is ``{fap: value}`` (keys as :func:`protocol.faps.fap` accepts)
     or an array (68,) / (frames, 68). FAPs a frame does not carry (``mask``
     False, absent from the mapping, or zero in an array given without a mask)
-    have target 0, the neutral face, at weight ``ABSENT_WEIGHT``. The fit
+    have target 0, the neutral face, at weight 1 if a Table 3 feature observes
+    them (:func:`observed_faps`), else ``ABSENT_WEIGHT``. The fit
     minimises ``sum_j c_j ((w @ B - F)_j / s_j)^2 + RIDGE |w|^2 + 2 SPARSITY sum(w)``
     over w in [0, 1]^52, with s_j the largest value a blendshape gives FAP j
-    and c_j 1 for a carried FAP, ``ABSENT_WEIGHT`` for another;
+    and c_j those weights (1 for a carried FAP);
     FAPs no blendshape moves are ignored. The sparsity term keeps the fit from
     pairing opposite shapes that cancel (a pucker undone by a smile), which an
     avatar would show as a grimace. Exact: a primal active-set method on the
@@ -257,7 +268,9 @@ def faps_to_blendshapes(
     if not np.all(np.isfinite(F)):
         raise ArkitError("FAP values must be finite numbers (got NaN or infinity)")
     inv, Bs, _ = _solver()
-    c = np.where(m, 1.0, ABSENT_WEIGHT)  # (frames, 68): weight of each FAP's squared error
+    held = np.zeros(68, dtype=bool)
+    held[[j - 1 for j in observed_faps()]] = True
+    c = np.where(m | held, 1.0, ABSENT_WEIGHT)  # (frames, 68): weight of each FAP's squared error
     H = (F * inv * c) @ Bs.T - SPARSITY  # (frames, 52): minimise 1/2 w G w - H w
     ridge = RIDGE * np.eye(52)
     w = np.empty_like(H)
