@@ -1,0 +1,105 @@
+"""Fuzzing the decoders (hypothesis): arbitrary bytes raise only ProtocolError; encoder output always decodes."""
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from protocol.codec import Decoder, Encoder, Frame, StreamConfig
+from protocol.errors import ProtocolError
+from protocol.framing import split_messages
+from protocol.messages import decode_message
+from protocol.quantize import steps
+
+FAST = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+FAPS = (3, 4, 5, 19, 20, 48)
+
+
+def _stream(seed):
+    rng = np.random.default_rng(seed)
+    enc = Encoder(StreamConfig(faps=FAPS, intra_interval=6, frames_per_message=3))
+    msgs = [enc.hello()]
+    for i in range(15):
+        v = np.zeros(68)
+        v[[j - 1 for j in FAPS]] = rng.integers(-300, 300, len(FAPS)) * 2
+        msgs += enc.encode(v)
+    return msgs + enc.end()
+
+
+BASE = _stream(0)
+
+
+@FAST
+@given(st.binary(max_size=64))
+def test_arbitrary_bytes_after_a_hello(data):
+    dec = Decoder()
+    dec.receive(BASE[0])
+    try:
+        dec.receive(data)
+    except ProtocolError as exc:
+        assert str(exc)
+
+
+@FAST
+@given(st.binary(max_size=64))
+def test_arbitrary_control_bytes(data):
+    try:
+        decode_message(b"\x81" + data)
+    except ProtocolError as exc:
+        assert str(exc)
+
+
+@FAST
+@given(st.integers(1, len(BASE) - 2), st.integers(0, 63), st.integers(0, 255), st.booleans())
+def test_mutated_real_messages(i, pos, byte, truncate):
+    dec = Decoder()
+    for m in BASE[:i]:
+        dec.receive(m)
+    bad = bytearray(BASE[i])
+    if truncate:
+        bad = bad[: pos % (len(bad) + 1)]
+    else:
+        bad[pos % len(bad)] = byte
+    try:
+        dec.receive(bytes(bad))
+    except ProtocolError as exc:
+        assert str(exc)
+    # whatever happened, the rest of the stream still decodes or raises ProtocolError only
+    for m in BASE[i + 1:]:
+        try:
+            dec.receive(m)
+        except ProtocolError:
+            pass
+
+
+@FAST
+@given(st.binary(max_size=200))
+def test_arbitrary_stream_files(data):
+    try:
+        split_messages(data)
+    except ProtocolError as exc:
+        assert str(exc)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.integers(1, 31),
+    st.integers(1, 4),
+    st.integers(1, 9),
+    st.lists(st.lists(st.floats(-5000, 5000, allow_nan=False), min_size=6, max_size=6), min_size=1, max_size=25),
+)
+def test_encoder_output_always_decodes_within_half_a_step(fq, fpm, ii, rows):
+    enc = Encoder(StreamConfig(faps=FAPS, fap_quant=fq, frames_per_message=fpm, intra_interval=ii, clamp=True))
+    dec = Decoder()
+    dec.receive(enc.hello())
+    got = []
+    cols = [j - 1 for j in FAPS]
+    for r in rows:
+        v = np.zeros(68)
+        v[cols] = r
+        for m in enc.encode(v):
+            got += [e for e in dec.receive(m) if isinstance(e, Frame)]
+    for m in enc.flush():
+        got += [e for e in dec.receive(m) if isinstance(e, Frame)]
+    assert len(got) == len(rows)
+    for fr, r in zip(got, rows):
+        assert np.all(np.abs(fr.values[cols] - np.array(r)) <= steps(fq)[cols] / 2 + 1e-6)
