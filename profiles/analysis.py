@@ -1,0 +1,354 @@
+"""The emotion analysis subsystem (Sec. 5): a feature-point track in, emotions out.
+
+:func:`analyze` runs the whole chain on a :class:`profiles.track.Track`:
+
+1. Table 3's features f1..f15 of every frame, in FAPU of the neutral face
+   (:mod:`profiles.features`);
+2. every profile carried through the shared forward model into fuzzy classes
+   on those features (:mod:`profiles.forward`, :mod:`profiles.beliefs`);
+3. eqs. 8-11 for all frames at once: belief per profile, per emotion, the
+   decision (or neutral);
+4. the FAP vector G estimated from the features (G1 = F37, Sec. 5);
+5. per track: the dominant emotion, its apex frame, a smoothed belief curve.
+
+**Which profiles.** The 25 archetypal profiles of Table 5 by default;
+``intermediate=True`` adds the profiles of every synthesisable Table 6 word
+(Sec. 5: "the system can be used for analyzing either as few as the
+archetypal emotions or much more, using the methodology described in Section 4",
+via :func:`profiles.derive.profile_for`, for each base profile index the
+archetypes publish). Same-category words (terrified, worried, delighted) count
+towards their archetype's belief (eq. 9 takes the max over all of fear's
+profiles, afraid's and terrified's alike); words between archetypes (guilty,
+patient, bashful, eager) are emotions of their own. ``profiles=[...]`` replaces
+the set (e.g. the paper's plus a user's learned ones, :mod:`profiles.learn`).
+
+**Which word of a family.** When the decision is an archetype with a family in
+the lexicon, the activation is estimated from how far the observed features
+reach relative to the base profile: ``s = <f, p> / <p, p>`` over the features
+the base profile moves, with p the features of the base profile animated at
+the centre of its ranges; activation = s x a_base (Sec. 4.1 read backwards:
+X_I = (a_I / a_A) X_A). The word is the family member whose activation is
+nearest (afraid 4.9 vs terrified 6.3 vs worried 3.9).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from protocol.faps import fap, fap_key
+from profiles.beliefs import NEUTRAL, Beliefs, ProfileSet, batch_beliefs, compile_profiles
+from profiles.features import FEATURE_NAMES, track_features
+from profiles.forward import G_FAPS, FeatureModel
+from profiles.membership import MembershipParams, membership
+from profiles.profile import Profile
+from profiles.tables import archetypal_profile, archetypal_profiles
+from profiles.track import Track
+
+
+def intermediate_profiles(lexicon=None) -> list[Profile]:
+    """The profiles of every synthesisable non-base word of the lexicon, one per base profile index (deduplicated)."""
+    from profiles.derive import ProfileIndexError, default_lexicon, profile_for
+    from profiles.lexicon import LexiconError
+
+    lex = lexicon if lexicon is not None else default_lexicon()
+    indices = sorted({p.index for p in archetypal_profiles()})
+    out, seen = [], set()
+    for entry in lex.words:
+        if entry.base or entry.activation is None:
+            continue
+        for k in indices:
+            try:
+                p = profile_for(entry.word, k, lex)
+            except (ProfileIndexError, LexiconError):
+                continue
+            if getattr(p, "method", None) == "archetypal":
+                continue
+            key = (p.emotion, tuple((j, r.lo, r.hi) for j, r in p.ranges.items()))
+            if key in seen:
+                continue
+            seen.add(key)
+            out.append(p)
+    return out
+
+
+def default_profiles(intermediate: bool = False, lexicon=None) -> list[Profile]:
+    """Table 5's profiles, plus :func:`intermediate_profiles` when asked."""
+    out = list(archetypal_profiles())
+    if intermediate:
+        out += intermediate_profiles(lexicon)
+    return out
+
+
+def _smooth(x: np.ndarray, window: int) -> np.ndarray:
+    if window <= 1 or x.shape[0] <= 1:
+        return x.astype(float)
+    k = np.ones(window)
+    ones = np.convolve(np.ones(x.shape[0]), k, mode="same")
+    return np.stack([np.convolve(x[:, e], k, mode="same") / ones for e in range(x.shape[1])], axis=1)
+
+
+def _num(v: float, nd: int) -> float | None:
+    v = float(v)
+    return round(v, nd) if np.isfinite(v) else None
+
+
+@dataclass(frozen=True, eq=False)
+class AnalysisResult:
+    """Everything :func:`analyze` found; :meth:`to_json` is the CLI and REST contract."""
+
+    track: Track
+    model: FeatureModel
+    pset: ProfileSet
+    result: Beliefs
+    features: np.ndarray  #: (N, 15)
+    faps: np.ndarray  #: (N, len(G_FAPS)) the FAP vector G
+    smoothed: np.ndarray  #: (N, E+1) smoothed emotion beliefs
+    window: int
+    words: list  #: per frame (word, activation) or None
+    params: MembershipParams
+    _fap_features: dict = field(default_factory=dict, repr=False)
+
+    # -------------------------------------------------------------- views
+
+    @property
+    def emotions(self) -> tuple[str, ...]:
+        """Emotion labels in output order, "neutral" last."""
+        return self.pset.emotions
+
+    @property
+    def beliefs(self) -> np.ndarray:
+        """(N, E+1) emotion beliefs (eq. 9), columns as :attr:`emotions`."""
+        return self.result.emotion
+
+    @property
+    def profile_beliefs(self) -> np.ndarray:
+        """(N, K+1) profile beliefs (eq. 8, normalised), columns as :attr:`profile_labels`."""
+        return self.result.profile
+
+    @property
+    def profile_labels(self) -> tuple[str, ...]:
+        return self.pset.labels
+
+    @property
+    def decisions(self) -> list[str]:
+        """Eq. 11 per frame."""
+        return self.result.decisions()
+
+    def best_profile(self, i: int, emotion: str | None = None) -> int:
+        """Row of the strongest profile of ``emotion`` (default: of any emotion but neutral) in frame i."""
+        ps = self.pset
+        if emotion is None:
+            rows = np.arange(len(ps) - 1)
+        else:
+            e = ps.emotions.index(emotion)
+            rows = np.arange(ps.starts[e], ps.starts[e + 1])
+        return int(rows[np.argmax(self.result.profile[i, rows])])
+
+    # -------------------------------------------------------------- summary
+
+    @property
+    def summary(self) -> dict:
+        ps = self.pset
+        N = len(self.track)
+        dec = np.argmax(self.smoothed[:, [len(ps.emotions) - 1] + list(range(len(ps.emotions) - 1))], axis=1)
+        order = [len(ps.emotions) - 1] + list(range(len(ps.emotions) - 1))
+        smooth_dec = [ps.emotions[order[d]] for d in dec]
+        counts = {e: smooth_dec.count(e) for e in ps.emotions if smooth_dec.count(e)}
+        expressive = {e: c for e, c in counts.items() if e != NEUTRAL}
+        if expressive:
+            top = max(expressive.values())
+            cands = [e for e, c in expressive.items() if c == top]
+            dominant = max(cands, key=lambda e: self.smoothed[:, ps.emotions.index(e)].max())
+            col = ps.emotions.index(dominant)
+            apex = int(np.argmax(self.smoothed[:, col]))
+            apex_belief = float(self.smoothed[apex, col])
+        else:
+            dominant, apex, apex_belief = NEUTRAL, None, float(self.smoothed[:, -1].max())
+        out = {
+            "emotion": dominant,
+            "apex_frame": int(self.track.frame_numbers[apex]) if apex is not None else None,
+            "apex_index": apex,
+            "apex_belief": _num(apex_belief, 4),
+            "frames": N,
+            "fps": self.track.fps,
+            "decisions": counts,
+            "frame_decisions": {e: self.decisions.count(e) for e in ps.emotions if self.decisions.count(e)},
+            "smoothing": {"window_frames": self.window, "method": "centred moving average of the emotion beliefs"},
+            "belief_curve": {e: [_num(v, 4) for v in self.smoothed[:, k]] for k, e in enumerate(ps.emotions)},
+            "classes": ps.mode,
+            "profiles": len(ps) - 1,
+            "notes": list(self.track.notes),
+        }
+        if apex is not None:
+            out["profile"] = ps.labels[self.best_profile(apex, dominant)]
+            w = self.words[apex]
+            if w is not None:
+                out["word"], out["activation"] = w[0], _num(w[1], 2)
+        return out
+
+    # -------------------------------------------------------------- frames
+
+    def _features_of(self, row: int) -> dict[int, list[str]]:
+        got = self._fap_features.get(row)
+        if got is None:
+            p = self.pset.profiles[row]
+            L = self.model.motion(set(p.ranges))
+            got = {j: [FEATURE_NAMES[i] for i in range(15) if self.model.available[i] and np.any(L[i, :, j - 1] != 0)] for j in p.ranges}
+            self._fap_features[row] = got
+        return got
+
+    def explanation(self, i: int, row: int | None = None) -> dict:
+        """Why frame i got its beliefs: each FAP's membership in the profile (default: the strongest emotion profile)."""
+        ps = self.pset
+        row = self.best_profile(i) if row is None else row
+        p = ps.profiles[row]
+        f = self.features[i]
+        feats = {}
+        rel = {}
+        for k in range(15):
+            if not ps.classes[row, k]:
+                continue
+            x = f[k]
+            mu = float(membership(x, ps.lo[row, k], ps.hi[row, k], ps.margin[row, k])) if np.isfinite(x) else None
+            rel[FEATURE_NAMES[k]] = mu
+            feats[FEATURE_NAMES[k]] = {
+                "range": [_num(ps.lo[row, k], 2), _num(ps.hi[row, k], 2)],
+                "value": _num(x, 2),
+                "membership": _num(mu, 4) if mu is not None else None,
+                "moved": bool(ps.moved[row, k]),
+            }
+        faps = {}
+        by = self._features_of(row)
+        g = dict(zip(G_FAPS, self.faps[i]))
+        for j, r in p.ranges.items():
+            obs = g.get(j)
+            obs = None if obs is None or not np.isfinite(obs) else float(obs)
+            m = max(self.params.rel_margin * r.length, self.params.noise_for(fap(j).unit) if fap(j).unit != "AU" else 1.0)
+            mus = [rel[n] for n in by[j] if rel.get(n) is not None]
+            faps[fap_key(j)] = {
+                "range": r.as_list(),
+                "observed": _num(obs, 2) if obs is not None else None,
+                "membership": _num(membership(obs, r.lo, r.hi, m), 4) if obs is not None else None,
+                "features": by[j],
+                "feature_membership": _num(min(mus), 4) if mus else None,
+                "observable": bool(by[j]),
+            }
+        return {"profile": ps.labels[row], "belief": _num(self.result.profile[i, row], 4), "faps": faps, "features": feats}
+
+    def frame(self, i: int, explain: bool = True, profiles: bool = True) -> dict:
+        """Frame i as the JSON contract gives it."""
+        ps = self.pset
+        decision = self.decisions[i]
+        out = {
+            "frame": int(self.track.frame_numbers[i]),
+            "emotion": decision,
+            "profile": ps.labels[self.best_profile(i, decision)] if decision != NEUTRAL else NEUTRAL,
+            "beliefs": {e: _num(b, 4) for e, b in zip(ps.emotions, self.result.emotion[i])},
+        }
+        w = self.words[i]
+        if w is not None:
+            out["word"], out["activation"] = w[0], _num(w[1], 2)
+        if profiles:
+            out["profiles"] = {lab: _num(b, 4) for lab, b in zip(ps.labels, self.result.profile[i])}
+        out["faps"] = {fap_key(j): _num(v, 2) for j, v in zip(G_FAPS, self.faps[i])}
+        out["features"] = {n: _num(v, 2) for n, v in zip(FEATURE_NAMES, self.features[i])}
+        missing = self.track.missing(i)
+        if missing:
+            unmeasured = [n for n, v, a in zip(FEATURE_NAMES, self.features[i], self.model.available) if a and not np.isfinite(v)]
+            out["missing"] = {"points": list(missing), "features": unmeasured}
+        if explain:
+            out["explanation"] = self.explanation(i)
+        return out
+
+    def to_json(self, explain: bool = True, profiles: bool = True) -> dict:
+        """``{"frames": [...], "summary": {...}, "profiles": [...]}`` (see :meth:`frame`, :attr:`summary`)."""
+        return {
+            "frames": [self.frame(i, explain, profiles) for i in range(len(self.track))],
+            "summary": self.summary,
+            "profiles": self.pset.describe(),
+        }
+
+
+def _family_words(pset: ProfileSet, model: FeatureModel, features: np.ndarray, result: Beliefs, lexicon) -> list:
+    """Per frame: (nearest family word, estimated activation) when the decision is an archetype with a family."""
+    from profiles.derive import default_lexicon
+
+    lex = lexicon if lexicon is not None else default_lexicon()
+    families = {}
+    for e in pset.emotions:
+        members = [w for w in lex.words if w.family == e and w.activation is not None]
+        if members:
+            try:
+                base = lex.base_word(e)
+            except Exception:  # noqa: BLE001 - a lexicon without a base word for e: no activation estimate
+                continue
+            if base.activation is not None:
+                families[e] = (base.activation, members)
+    out = [None] * features.shape[0]
+    if not families:
+        return out
+    centre: dict[tuple[str, int], tuple[np.ndarray, np.ndarray]] = {}
+    for i, d in enumerate(result.decision):
+        e = pset.emotions[d]
+        if e not in families:
+            continue
+        row = int(pset.starts[d] + np.argmax(result.profile[i, pset.starts[d] : pset.starts[d + 1]]))
+        p = pset.profiles[row]
+        src = p.sources[0] if p.sources else (p.emotion, p.index)
+        try:
+            base = archetypal_profile(*src)
+        except KeyError:
+            base = p
+        key = (base.emotion, base.index)
+        if key not in centre:
+            centre[key] = (model.centre_features(base), model.moved_features(base))
+        c, moved = centre[key]
+        f = features[i]
+        ok = moved & np.isfinite(f) & np.isfinite(c)
+        den = float(c[ok] @ c[ok])
+        if den <= 0:
+            continue
+        s = max(0.0, float(f[ok] @ c[ok]) / den)
+        a_base, members = families[e]
+        a = s * a_base
+        word = min(members, key=lambda w: abs(w.activation - a))
+        out[i] = (word.word, a)
+    return out
+
+
+def analyze(
+    track: Track,
+    intermediate: bool = False,
+    profiles: Sequence[Profile] | None = None,
+    *,
+    params: MembershipParams | None = None,
+    classes: str = "all",
+    smooth: float = 0.2,
+    rescale: bool = False,
+    lexicon=None,
+) -> AnalysisResult:
+    """Analyse a track (see the module docstring).
+
+    ``profiles`` replaces the default set (Table 5, plus Table 6's words with
+    ``intermediate``); ``params`` sets the membership margins; ``classes`` is
+    "all" (closed world, default) or "profile" (the paper's literal classes);
+    ``smooth`` is the smoothing window in seconds; ``rescale`` normalises each
+    frame's scale by the outer eye corners.
+    """
+    params = params or MembershipParams()
+    model = FeatureModel(track)
+    chosen = list(profiles) if profiles is not None else default_profiles(intermediate, lexicon)
+    if profiles is not None and intermediate:
+        chosen += intermediate_profiles(lexicon)
+    pset = compile_profiles(model, chosen, params, classes)
+    F = track_features(track, rescale=rescale)
+    result = batch_beliefs(F, pset)
+    G = model.estimate_faps(F)
+    window = max(1, int(round(smooth * track.fps)))
+    window += 1 - window % 2
+    smoothed = _smooth(result.emotion.astype(float), window)
+    words = _family_words(pset, model, F, result, lexicon)
+    return AnalysisResult(track, model, pset, result, F, G, smoothed, window, words, params)
