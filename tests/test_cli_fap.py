@@ -37,7 +37,9 @@ def test_encode_decode_round_trip(fap_dir, tmp_path):
     assert main(["fap", "decode", str(stream), "-o", str(out)]) == 0
     a, b = read_fap(src), read_fap(out)
     assert np.array_equal(a.mask, b.mask) and np.array_equal(a.frame_numbers, b.frame_numbers)
-    assert np.all(np.abs(np.where(a.mask, a.values - b.values, 0)) <= 2)  # steps of at most 4 -> 2 units
+    from protocol.quantize import steps
+
+    assert np.all(np.abs(np.where(a.mask, a.values - b.values, 0)) <= steps(1) / 2)
 
 
 def test_bad_input_exits_2(fap_dir, tmp_path, capsys):
