@@ -322,3 +322,34 @@ def render_webp(frames, fps: float | None = None, size: int = 256, model: FaceMo
 
 
 __all__ = ["RenderError", "beziers", "render_animation", "render_gif", "render_image", "render_png", "render_svg", "render_webp"]
+
+
+def render_gallery(items, cell: int = 256, columns: int = 4, model: FaceModel | None = None,
+                   caption: str | None = None) -> Image.Image:
+    """A labelled grid of faces: ``items`` is a sequence of ``(label, values)`` (values as for :func:`render_image`)."""
+    from PIL import ImageFont
+
+    model = model or load_model()
+    items = list(items)
+    if not items:
+        raise RenderError("a gallery needs at least one face")
+    if not 1 <= columns <= 16:
+        raise RenderError(f"columns must be 1..16, got {columns!r}")
+    faces = [render_image(v, None, cell, model) for _, v in items]
+    label_h = max(18, cell // 9)
+    font = ImageFont.load_default(size=int(label_h * 0.72))
+    top = label_h if caption else 0
+    rows = (len(faces) + columns - 1) // columns
+    w, h = faces[0].size
+    sheet = Image.new("RGB", (columns * w, top + rows * (h + label_h)), "#ffffff")
+    draw = ImageDraw.Draw(sheet)
+    if caption:
+        draw.text((columns * w / 2, top / 2), caption, fill="#333333", font=font, anchor="mm")
+    for k, ((label, _), face) in enumerate(zip(items, faces)):
+        x, y = (k % columns) * w, top + (k // columns) * (h + label_h)
+        sheet.paste(face, (x, y))
+        draw.text((x + w / 2, y + h + label_h / 2), label, fill="#222222", font=font, anchor="mm")
+    return sheet
+
+
+__all__.append("render_gallery")

@@ -43,7 +43,7 @@ PAIRS = {
     "2.4": "2.5", "2.6": "2.7", "2.8": "2.9", "3.1": "3.2", "3.3": "3.4", "3.5": "3.6",
     "3.7": "3.12", "3.11": "3.8", "4.1": "4.2", "4.3": "4.4", "4.5": "4.6", "5.1": "5.2",
     "5.3": "5.4", "8.3": "8.4", "8.5": "8.6", "8.7": "8.8", "9.1": "9.2", "9.5": "9.4",
-    "9.7": "9.6", "9.13": "9.14", "10.1": "10.2", "10.3": "10.4", "11.3": "11.2",
+    "9.7": "9.6", "9.13": "9.14", "6.3": "6.4", "10.1": "10.2", "10.3": "10.4", "11.3": "11.2",
 }
 # fmt: off
 #: left-side FAPs and their right-side twins (for mirroring direct terms)
@@ -235,6 +235,7 @@ v("lt_bot_c", 0.0, -67.5, z=29.0, skin={"2.1": 1.0})
 # tongue: 6.1/6.2 move by the tongue FAPs only (point_motion); the drawn tongue also rides on the jaw
 v("6.1", 0.0, -62.5, z=26.0)
 v("6.2", 0.0, -66.0, z=10.0)
+v("6.3", 12.0, -65.5, z=14.0)  # tongue borders: tongue_roll (F47) is a rotation, so point_motion leaves them still
 v("tg_tip", 0.0, -62.8, z=26.0, skin={"6.1": 1.0, "2.1": 0.85})
 v("tg_side_l", 14.0, -65.0, z=18.0, skin={"6.2": 0.5, "6.1": 0.3, "2.1": 0.9})
 v("tg_back_l", 10.0, -72.0, z=12.0, skin={"6.2": 0.8, "2.1": 0.95})
@@ -344,8 +345,8 @@ hair = hair_outer + [mirror_id(i) for i in reversed(hair_outer[:-1])] + [mirror_
 path("hair", hair, closed=True, sharp=("hair_1_l", "hair_1_r", "hl_4_l", "hl_4_r"), fill="#4a3224", stroke="#2e1f16",
      width=0.6)
 for side, ids in zip("lr", both(["cheek_1_l", "cheek_2_l", "cheek_3_l", "cheek_4_l"])):
-    path(f"cheek_{side}", ids, closed=True, fill="#ec9f8f", opacity=op(0.22, F6=0.0006, F7=0.0006, F12=0.0006,
-         F13=0.0006, F41=0.0008, F42=0.0008))
+    path(f"cheek_{side}", ids, closed=True, fill="#ec9f8f", opacity=op(0.2, F6=0.0002, F7=0.0002, F12=0.0002,
+         F13=0.0002, F41=0.0004, F42=0.0004))
 wrinkle = "#a8714f"
 path("forehead_1", sym(["fh1_l", "fh1_c"]), stroke=wrinkle, width=0.55,
      opacity=op(-0.05, F31=0.0022, F32=0.0022, F33=0.0006, F34=0.0006, F35=0.0004, F36=0.0004))
