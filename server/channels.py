@@ -38,6 +38,15 @@ CloseFn = Callable[[int, str], Awaitable[None]]
 _END = object()
 
 
+class _Lost:
+    """A "you lost n frames" notice in a queue, encoded when written (its count survives a queue flush)."""
+
+    __slots__ = ("frames",)
+
+    def __init__(self, frames: int) -> None:
+        self.frames = frames
+
+
 class Counters:
     """Plain counters of a hub, read by the metrics collector at scrape time (cheap to bump)."""
 
@@ -85,19 +94,22 @@ class Subscriber:
                 self._check_lag()
                 return
             self.skipping = False
-            queue.append(wire.control("stats", values={"event": "lost", "frames_lost": self.lost, "reason": "subscriber queue full"}))
-            self.lost_total += self.lost
+            queue.append(_Lost(self.lost))
             self.lost = 0
         elif len(queue) >= self.limit:
-            dropped = sum(1 for m in queue if wire.is_frame(m))
+            dropped = 0
+            for m in queue:
+                if type(m) is _Lost:  # a notice not yet written: its count is still owed
+                    self.lost += m.frames
+                elif wire.is_frame(m):
+                    dropped += 1
             queue.clear()
             self.lost += dropped
             self.counters.frames_dropped += dropped
             if not self._check_lag():
                 return
             if wire.is_intra(message):
-                queue.append(wire.control("stats", values={"event": "lost", "frames_lost": self.lost, "reason": "subscriber queue full"}))
-                self.lost_total += self.lost
+                queue.append(_Lost(self.lost))
                 self.lost = 0
             else:
                 self.skipping = True
@@ -155,6 +167,9 @@ class Subscriber:
                 message = queue.popleft()
                 if message is _END:
                     break
+                if type(message) is _Lost:
+                    self.lost_total += message.frames
+                    message = wire.control("stats", values={"event": "lost", "frames_lost": message.frames, "reason": "subscriber queue full"})
                 await self.send(message)
                 self.sent += 1
                 if message[0] < 0x80:
@@ -353,30 +368,31 @@ class Channel:
         enc = self.encoder
         assert src is not None and enc is not None
         period = 1.0 / self.fps
-        idle_every = max(1, round(self.fps / self.idle_fps))
+        idle_period = 1.0 / self.idle_fps
         index = max(int((time.time() - self.epoch) * self.fps), (self.last_index or -1) + 1)
         try:
             while self.driving:
-                now_wall = time.time()
                 if src.active(time.monotonic()):
-                    target = self.epoch + index * period
-                    if target - now_wall > 0.0005:
-                        await asyncio.sleep(target - now_wall)
-                    elif now_wall - target > 1.0:  # stalled (suspend, overload): jump to the clock
-                        index = int((now_wall - self.epoch) * self.fps)
+                    delay = self.epoch + index * period - time.time()
+                    if delay > 0:
+                        await asyncio.sleep(delay)
+                    elif delay < -3 * period:  # stalled (GC, overload, suspend): skip the stale frames at the source
+                        index = int((time.time() - self.epoch) * self.fps)
+                        await asyncio.sleep(0)
+                    else:
+                        await asyncio.sleep(0)  # never emit a burst without letting the writers run
                     self._emit(enc, src, index)
                     index += 1
                 else:
-                    # idle: a neutral intra frame on the idle grid; wake early if something starts
-                    index = max(index, int((now_wall - self.epoch) * self.fps))
-                    next_idle = (index // idle_every + 1) * idle_every
+                    # idle: a neutral intra frame every 1/idle_fps; wake at once when something plays
+                    index = max(index, int((time.time() - self.epoch) * self.fps))
                     self._wake.clear()
                     self._emit(enc, src, index, intra=True)
+                    index += 1
                     try:
-                        await asyncio.wait_for(self._wake.wait(), max(0.0, self.epoch + next_idle * period - time.time()))
-                        index = max(index + 1, int((time.time() - self.epoch) * self.fps) + 1)
+                        await asyncio.wait_for(self._wake.wait(), idle_period)
                     except asyncio.TimeoutError:
-                        index = next_idle
+                        pass
         except asyncio.CancelledError:
             raise
         except Exception:  # never leave a channel stuck: log, hold neutral, keep the clock
