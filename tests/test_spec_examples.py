@@ -1,0 +1,78 @@
+"""The worked examples of protocol/SPEC.md §8, decoded byte for byte (and re-encoded to the same bytes)."""
+
+import pathlib
+import re
+
+import numpy as np
+import pytest
+
+from protocol.codec import Decoder, Encoder, Frame, Loss, StreamConfig
+from protocol.errors import ProtocolError
+from protocol.messages import Hello
+
+SPEC = pathlib.Path(__file__).resolve().parent.parent / "protocol" / "SPEC.md"
+LINE = re.compile(r"^    ([AB])(\d+) ([0-9a-f ]+) \| (.*)$")
+
+
+def examples():
+    out = {}
+    for line in SPEC.read_text().splitlines():
+        m = LINE.match(line)
+        if m:
+            out.setdefault(m[1], []).append((bytes.fromhex(m[3]), m[4].strip()))
+    return out
+
+
+def expected_frames(text):
+    if text == "hello":
+        return None
+    frames = []
+    for part in text.split(";"):
+        idx, vals = part.split(":")
+        frames.append((int(idx), {int(k[1:]): float(v) for k, v in (kv.split("=") for kv in vals.split())}))
+    return frames
+
+
+@pytest.mark.parametrize("stream", ["A", "B"])
+def test_spec_examples_decode(stream):
+    ex = examples()[stream]
+    assert len(ex) >= 3
+    dec = Decoder()
+    for data, text in ex:
+        events = dec.receive(data)
+        want = expected_frames(text)
+        if want is None:
+            assert isinstance(events[0].message, Hello)
+            continue
+        frames = [e for e in events if isinstance(e, Frame)]
+        assert [(f.index, {j: f.values[j - 1] for j in w}) for f, (_, w) in zip(frames, want)] == want
+        assert len(frames) == len(want)
+
+
+@pytest.mark.parametrize("stream,fpm", [("A", 1), ("B", 3)])
+def test_reference_encoder_writes_the_spec_bytes(stream, fpm):
+    enc = Encoder(StreamConfig(fps=25.0, faps=(3, 19, 20), intra_interval=100, frames_per_message=fpm))
+    out = [enc.hello()]
+    for _, text in examples()[stream][1:]:
+        for _, vals in expected_frames(text):
+            v = np.zeros(68)
+            for j, x in vals.items():
+                v[j - 1] = x
+            out += enc.encode(v)
+    out += enc.flush()
+    assert out == [d for d, _ in examples()[stream]]
+
+
+def test_spec_error_cases():
+    ex = examples()["A"]
+    dec = Decoder()
+    dec.receive(ex[0][0])
+    assert dec.receive(ex[2][0]) == []  # P before any intra: skipped
+    dec = Decoder()
+    dec.receive(ex[0][0])
+    with pytest.raises(ProtocolError, match="damaged"):
+        dec.receive(ex[1][0] + b"\x00")
+    dec = Decoder()
+    dec.receive(ex[0][0])
+    dec.receive(ex[1][0])
+    assert dec.receive(ex[3][0]) == [Loss(expected_seq=1, got_seq=2, messages_lost=1)]
