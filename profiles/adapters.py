@@ -248,7 +248,7 @@ def track_from_openface_csv(
 
     Rows with ``success`` 0 (no face found) are dropped and noted. The neutral face
     is the row whose ``frame`` column equals ``neutral_frame`` (default: the first
-    kept row). ``fps`` defaults to the rate of the ``timestamp`` column, else 25.
+    kept row). ``fps`` defaults to the rate of the ``frame`` and ``timestamp`` columns, else 25.
     """
     limits = limits or DEFAULT_LIMITS
     reader = csv.reader(io.StringIO(text))
@@ -294,10 +294,11 @@ def track_from_openface_csv(
         k = numbers.index(neutral_frame)
     else:
         raise TrackError(f"neutral frame {neutral_frame} is not among the CSV's frames with a face ({numbers[0]}..{numbers[-1]})")
-    if fps is None:
+    if fps is None:  # frames per second between consecutive kept rows (dropped rows leave gaps)
         dt = np.diff(times) if len(times) > 1 else np.array([])
-        dt = dt[dt > 0]
-        fps = float(1.0 / np.median(dt)) if dt.size else 25.0
+        dn = np.diff(numbers) if len(times) > 1 else np.array([])
+        ok = (dt > 0) & (dn > 0)
+        fps = float(np.median(dn[ok] / dt[ok])) if ok.any() else 25.0
     notes = []
     if dropped:
         shown = ", ".join(map(str, dropped[:20])) + (" ..." if len(dropped) > 20 else "")

@@ -17,9 +17,11 @@ ranges (:meth:`profiles.forward.FeatureModel.feature_ranges_many`), with the
 trapezoid of :mod:`profiles.membership`.
 
 **FAPs no feature observes.** Table 3 sees nothing of push_b_lip (F16),
-depress_chin (F18), lift_cheek (F41, F42), the lip mid-points (F8-F11),
-raise_cornerlip (F12, F13: a symmetric raise keeps s(8.4, 8.3)) or the outer-lip
-FAPs F55-F60. Such a FAP adds no class; :attr:`ProfileSet.unobserved` lists them
+depress_chin (F18), lift_cheek (F41, F42), the lip mid-points (F8-F11), the
+outer-lip FAPs F55-F58, or of the inner-corner stretch F6/F7 in a profile that
+also carries F53/F54 (the outer corners 8.3/8.4 then follow F53/F54; joy P(1)-P(3)).
+raise_cornerlip (F12, F13) reaches s(8.4, 8.3) only to second order (a
+symmetric raise keeps the distance). A FAP no feature observes adds no class; :attr:`ProfileSet.unobserved` lists them
 per profile. To keep a profile with few observable FAPs from being favoured (a
 product over fewer classes is larger), emoface deviates from eq. 8 in two
 documented ways:

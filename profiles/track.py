@@ -259,5 +259,7 @@ def _measure(points: Sequence[str], neutral: np.ndarray) -> FAPU:
         return measure_fapu({p: neutral[k] for k, p in enumerate(points)})
     except FAPUError as exc:
         text = str(exc)
-        point = next((p for p in points if f"point {p} " in text or f"point {p};" in text), None)
+        from protocol.fapu import REQUIRED_POINTS
+
+        point = next((p for p in (*REQUIRED_POINTS, *points) if f"point {p} " in text or f"point {p};" in text), None)
         raise TrackError(f"neutral face: {text}", point=point) from None
