@@ -273,6 +273,8 @@ class Channel:
             for sub in list(self.subscribers):
                 sub.offer_control(message)
             return
+        if self._hello is None:
+            return  # nothing a subscriber could decode before the stream's hello
         if wire.is_intra(message):
             self._since_intra = [message]
         elif self._since_intra:

@@ -16,6 +16,7 @@ Keys and channels (``{c}`` = channel name):
   lease expires and a process with subscribers on ``c`` takes it within one ttl.
 - ``emoface:epoch:{c}``: the channel's frame clock origin (frame n at epoch + n/fps), set once,
   so a new driver continues the same frame numbering.
+- ``emoface:hello:{c}``: the driver's hello (stream parameters), for processes that join later.
 - ``emoface:play:{c}``: the last play command (msgpack, with its start time), so a new driver
   resumes the animation where it should be now.
 - pub/sub ``emoface:frames:{c}``: every message the driver sends (envelope: flags, instance,
@@ -153,6 +154,9 @@ class RedisBackend:
             await r.set(f"emoface:epoch:{name}", repr(ch.epoch), nx=True)
             ch.epoch = float(await r.get(f"emoface:epoch:{name}"))
             await self.pubsub.subscribe(f"emoface:frames:{name}", f"emoface:cmd:{name}")
+            hello = await r.get(f"emoface:hello:{name}")
+            if hello and ch.join_state() == []:  # the stream parameters, for subscribers here before the next hello
+                ch.deliver(hello, hello=True)
         except Exception as exc:
             log.warning("channel %s: cannot join Redis: %s", name, exc)
         period = self.ttl_ms / 3000
@@ -186,6 +190,8 @@ class RedisBackend:
     def published(self, channel, message: bytes, hello: bool) -> None:
         if not channel.driving or self._outbox is None:
             return
+        if hello:
+            asyncio.get_running_loop().create_task(self.redis.set(f"emoface:hello:{channel.name}", message))
         try:
             self._outbox.put_nowait((f"emoface:frames:{channel.name}", envelope(self.me, message, hello)))
         except asyncio.QueueFull:  # Redis too slow: drop (remote decoders resync at the next intra)
