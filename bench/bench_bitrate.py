@@ -1,0 +1,214 @@
+"""Bit rate of the FAP link, side by side with baselines, on the same streams in one run.
+
+    python3 bench/bench_bitrate.py [--fap-quant Q] [--words N]
+
+Streams: the Xface .fap files (anger, disgust, fear, joy; every FAP they carry) and
+synthesised animations of every Table 6 word (profiles.synthesis, 0.5 s onset, 1 s
+apex, 0.5 s offset at 25 fps). Columns, all in bits per frame unless named:
+
+- ours: our frame messages (2-byte header + range-coded body), 1 frame per message;
+- ws1 / ws5: the same plus the RFC 6455 server-to-client websocket header (2 bytes for
+  payloads < 126 bytes, 4 up to 65535) at 1 and at 5 frames per message;
+- H: empirical entropy of the binary decisions our coder is given (per model, per intra
+  period: what a static two-pass coder with the same contexts would need) + bypass bits;
+  ideal: the adaptive models' own code length (sum of -log2 p); body: our range-coded bytes;
+- fba: MPEG-4 FBA's predictive scheme (shared/data/mpeg4/README.md §4.3): each FAP's
+  quantised frame difference coded with its own adaptive multi-symbol arithmetic model
+  (counts +1, halved at 16383, uniform at each intra frame), no cross-FAP prediction; the
+  ideal code length, plus per frame 1 bit of frame type and the mask only in intra frames;
+- msgpack: msgpack of the float32 values of the FAPs present (one array per frame);
+- gzip: gzip -9 of the .fap text, per frame.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gzip
+import math
+import pathlib
+import sys
+import time
+from collections import defaultdict
+
+import msgpack
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from protocol.codec import Decoder, Encoder, StreamConfig  # noqa: E402
+from protocol.fapfile import FapFile, format_fap, read_fap  # noqa: E402
+from protocol.faps import FAPS  # noqa: E402
+from protocol.quantize import steps  # noqa: E402
+
+FAP_DIR = ROOT.parent / "shared" / "data" / "fap"
+
+
+def ws_bits(msgs: list[bytes]) -> int:
+    return sum((len(m) + (2 if len(m) < 126 else 4)) * 8 for m in msgs)
+
+
+def encode(f: FapFile, fq: int, fpm: int, trace=None):
+    cfg = StreamConfig(fps=f.fps, fap_quant=fq, faps=tuple(f.faps) or (3,), frames_per_message=fpm)
+    enc = Encoder(cfg, trace=trace)
+    out = []
+    ideal = 0.0
+    for i in range(len(f)):
+        out += enc.encode(f.values[i], f.mask[i], index=int(f.frame_numbers[i]))
+    out += enc.flush()
+    return enc, out
+
+
+def entropy_of_trace(trace) -> tuple[float, float]:
+    """(empirical entropy, adaptive ideal) of the traced decisions; models are identified per intra period."""
+    counts: dict[int, list[int]] = defaultdict(lambda: [0, 0])
+    bypass = 0
+    for model, bit in trace:
+        if model is None:
+            bypass += 1
+        else:
+            counts[id(model)][bit] += 1
+    h = 0.0
+    for c0, c1 in counts.values():
+        n = c0 + c1
+        for c in (c0, c1):
+            if c:
+                h -= c * math.log2(c / n)
+    return h + bypass
+
+
+def ideal_of_trace(trace, probs) -> float:
+    return sum(probs) if probs else 0.0
+
+
+def fba_bits(f: FapFile, fq: int, intra_interval: int = 100) -> float:
+    """MPEG-4 FBA predictive coding: per-FAP adaptive frequency models over the P range, ideal code length."""
+    q = np.round(f.values / steps(fq)).astype(np.int64)
+    bits = 0.0
+    models: dict[int, dict[int, int]] = {}
+    prev = np.zeros(68, dtype=np.int64)
+    for i in range(len(f)):
+        bits += 1  # is_intra
+        intra = i % intra_interval == 0
+        cols = np.flatnonzero(f.mask[i])
+        if intra:
+            models = {}
+            bits += 10 * 3 + 5 + 2  # group mask types, fap_quant, gender/coding type
+            bits += len(cols) + 4  # masks of partly used groups (upper bound)
+        for j in cols:
+            fap = FAPS[j]
+            lo, hi = (fap.i_range if intra else fap.p_range) or (-1860, 1860)
+            lo, hi = math.floor(lo / fq), math.ceil(hi / fq)
+            sym = int(q[i, j] if intra else q[i, j] - prev[j])
+            sym = min(max(sym, lo), hi)  # out of range values would need range overrides: not counted
+            key = (j, intra)
+            m = models.setdefault(key, {})
+            size = hi - lo + 1
+            total = size + sum(m.values())
+            bits -= math.log2((1 + m.get(sym, 0)) / total)
+            m[sym] = m.get(sym, 0) + 1
+            if total >= 16383:
+                for s in list(m):
+                    m[s] //= 2
+        prev = np.where(f.mask[i], q[i], prev)
+    return bits
+
+
+def msgpack_bits(f: FapFile) -> int:
+    return sum(len(msgpack.packb([float(np.float32(x)) for x in f.values[i][f.mask[i]]], use_single_float=True)) * 8 for i in range(len(f)))
+
+
+def gzip_bits(f: FapFile, text: str | None) -> int:
+    return len(gzip.compress((text or format_fap(f)).encode("latin-1"), 9)) * 8
+
+
+def streams(n_words: int | None):
+    for name in ("anger", "disgust", "fear", "joy"):
+        p = FAP_DIR / f"{name}.fap"
+        yield "xface", name, read_fap(p), p.read_text(encoding="latin-1")
+    try:
+        from profiles.synthesis import synthesize
+        from profiles.tables import table6
+    except ImportError:  # pragma: no cover
+        return
+    words = [w.word for w in table6()]
+    for w in words[:n_words] if n_words else words:
+        try:
+            f = synthesize(w).animate(fps=25.0, onset=0.5, apex=1.0, offset=0.5)
+        except ValueError:
+            continue  # a word without activation cannot be synthesised
+        yield "synth", w, f, None
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--fap-quant", type=int, default=1)
+    ap.add_argument("--words", type=int, default=None, help="only the first N Table 6 words")
+    args = ap.parse_args()
+    fq = args.fap_quant
+    hdr = f"{'stream':<12} {'kind':<5} {'n':>4} {'faps':>4} | {'ours':>6} {'kbit/s':>6} {'ws1':>6} {'ws5':>6} | {'body':>6} {'ideal':>6} {'H':>6} {'body/H':>5} | {'fba':>6} {'msgpack':>7} {'gzip':>6} | {'ours/fba':>8} {'enc f/s':>7} {'dec f/s':>7}"
+    print(f"FAP link bit rate, fap_quant = {fq}, bits per frame (ours = payload at 1 frame/message)")
+    print(hdr)
+    print("-" * len(hdr))
+    agg: dict[str, list] = defaultdict(list)
+    for kind, name, f, text in streams(args.words):
+        n = len(f)
+        trace: list = []
+        probs: list = []
+        import protocol.rangecoder as rcmod
+
+        t0 = time.perf_counter()
+        enc, msgs1 = encode(f, fq, 1)
+        t_enc = time.perf_counter() - t0
+        # entropy measurement run (same bits; trace of decisions and the model probabilities used)
+        orig = rcmod.RangeEncoder.encode
+
+        def traced(self, bit, model, _orig=orig):
+            probs.append(model.cost(bit))
+            return _orig(self, bit, model)
+
+        rcmod.RangeEncoder.encode = traced
+        try:
+            _, again = encode(f, fq, 1, trace=trace)
+        finally:
+            rcmod.RangeEncoder.encode = orig
+        assert again == msgs1
+        _, msgs5 = encode(f, fq, 5)
+        dec = Decoder()
+        dec.receive(enc.hello())
+        t0 = time.perf_counter()
+        for m in msgs1:
+            dec.receive(m)
+        t_dec = time.perf_counter() - t0
+        ours = sum(len(m) for m in msgs1) * 8 / n
+        body = sum(len(m) - 2 - (1 if m[0] & 0x40 else 0) for m in msgs1) * 8 / n
+        n_bypass = sum(1 for mdl, _ in trace if mdl is None)
+        ideal = (sum(probs) + n_bypass) / n
+        h = entropy_of_trace(trace) / n
+        fba = fba_bits(f, fq) / n
+        row = dict(
+            ours=ours, kbit=ours * f.fps / 1000, ws1=ws_bits(msgs1) / n, ws5=ws_bits(msgs5) / n, body=body, ideal=ideal, H=h,
+            fba=fba, msgpack=msgpack_bits(f) / n, gzip=gzip_bits(f, text) / n, enc=n / t_enc, dec=n / t_dec,
+        )
+        agg[kind].append(row)
+        print(
+            f"{name[:12]:<12} {kind:<5} {n:>4} {len(f.faps):>4} | {ours:6.1f} {row['kbit']:6.2f} {row['ws1']:6.1f} {row['ws5']:6.1f} | "
+            f"{body:6.1f} {ideal:6.1f} {h:6.1f} {body / h if h else float('nan'):5.2f} | {fba:6.1f} {row['msgpack']:7.1f} {row['gzip']:6.1f} | "
+            f"{ours / fba:8.3f} {row['enc']:7.0f} {row['dec']:7.0f}"
+        )
+    print()
+    for kind, rows in agg.items():
+        mean = {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
+        worst = max(r["ours"] for r in rows)
+        print(
+            f"{kind}: {len(rows)} streams, mean ours {mean['ours']:.1f} bits/frame ({mean['kbit']:.2f} kbit/s at 25 fps), worst {worst:.1f}; "
+            f"ws1 {mean['ws1']:.1f}, ws5 {mean['ws5']:.1f}; body {mean['body']:.1f} vs entropy of its symbols {mean['H']:.1f} "
+            f"(ratio {mean['body'] / mean['H']:.3f}), adaptive ideal {mean['ideal']:.1f}; "
+            f"MPEG-4 FBA {mean['fba']:.1f} (ours/fba {mean['ours'] / mean['fba']:.3f}), msgpack {mean['msgpack']:.1f}, gzip {mean['gzip']:.1f}; "
+            f"encode {mean['enc']:.0f} frames/s, decode {mean['dec']:.0f} frames/s"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
