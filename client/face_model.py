@@ -19,8 +19,8 @@ frame carries (default: the non-zero ones)::
 
     p[v] = neutral[v] + sum over terms t of value[t.fap] * fapu[t.unit] * t.moves[v]
            (a term with t.unless = u counts only when the frame does NOT carry FAP u)
-    p    = R (p - p[pivot]) + p[pivot]      R = Rz(roll) Ry(yaw) Rx(pitch),
-                                            angles value[48], [49], [50] x 1e-5 rad
+    p    = R (p - p[pivot]) + p[pivot]      R = Rz(roll) Ry(yaw) Rx(pitch), angles value[48], [49],
+                                            [50] x 1e-5 rad, for every vertex but head.body (the torso)
     picture = (x, y) of p                   (orthographic, frontal)
 
 The feature points' terms are exactly :data:`protocol.point_motion.CONTRIBUTIONS`
@@ -48,7 +48,8 @@ JSON schema ("emoface-face/1")
                 neutral feature points by :func:`protocol.fapu.measure_fapu` (X0 / 1024; AU = 1e-5 rad)
 ``fat.terms``   list of ``{"fap": j, "name", "unit", "unless": u | null, "moves": [[vertex, dx, dy, dz], ...]}``:
                 vertex moves by value[j] * fapu[unit] * (dx, dy, dz); at most one term per (fap, unless)
-``head``        ``{"pivot": vertex index of 7.1, "pitch": 48, "yaw": 49, "roll": 50, "rotation": text}``
+``head``        ``{"pivot": vertex index of 7.1, "pitch": 48, "yaw": 49, "roll": 50, "body": [vertex indices the
+                head rotations leave still], "rotation": text}``
 ``view``        ``{"box": [xmin, ymin, xmax, ymax], "background": "#rrggbb"}``: the model-space window drawn
 ``shapes``      drawn in order, each ``{"id", "kind", "fill", "stroke", "width" (mm), "opacity", "clip"}`` and
                 - ``"kind": "path"``: ``"points"`` (vertex indices), ``"closed"``, ``"smooth"``, ``"sharp"``
@@ -173,12 +174,14 @@ class FaceModel:
         try:
             self.pivot = int(head["pivot"])
             self._head_faps = (int(head["pitch"]) - 1, int(head["yaw"]) - 1, int(head["roll"]) - 1)
+            body = {int(i) for i in head.get("body", ())}
             self.view_box = tuple(float(x) for x in view["box"])
             self.background = str(view.get("background", "#ffffff"))
         except (KeyError, TypeError, ValueError) as exc:
             raise _fail(source, f"bad head or view block ({exc})") from None
-        if not 0 <= self.pivot < n or len(self.view_box) != 4:
-            raise _fail(source, "head.pivot must be a vertex index and view.box [xmin, ymin, xmax, ymax]")
+        if not 0 <= self.pivot < n or len(self.view_box) != 4 or any(not 0 <= i < n for i in body):
+            raise _fail(source, "head.pivot and head.body must be vertex indices and view.box [xmin, ymin, xmax, ymax]")
+        self._head_rows = np.array([i for i in range(n) if i not in body], dtype=np.intp)
         self.shapes = tuple(self._shape(s, n, source) for s in shapes)
 
     @staticmethod
@@ -257,7 +260,9 @@ class FaceModel:
             if turning.size:
                 R = rotation(angles[turning])
                 pivot = p[turning, self.pivot][:, None, :]
-                p[turning] = np.einsum("fij,fnj->fni", R, p[turning] - pivot) + pivot
+                rows = self._head_rows
+                head_p = p[turning][:, rows]
+                p[np.ix_(turning, rows)] = np.einsum("fij,fnj->fni", R, head_p - pivot) + pivot
         return p[0] if single else p
 
     def feature_array(self, values, mask=None, head: bool = True) -> np.ndarray:

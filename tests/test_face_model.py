@@ -152,11 +152,15 @@ def test_batch_equals_frame_by_frame_including_head_rotation():
 
 def test_head_rotation_is_rigid_about_the_top_of_the_spine_in_mpeg4_directions():
     i = MODEL.index
+    body = set(DATA["head"]["body"])
+    head = [k for k in range(len(MODEL.vertex_ids)) if k not in body]
+    assert {MODEL.vertex_ids[k] for k in body} >= {"chest_l", "shoulder_r", "neck_b_l"} and i["2.1"] in head
     for j in (48, 49, 50):
         p = MODEL.deform({j: 30000})  # 0.3 rad
         assert np.allclose(p[i["7.1"]], MODEL.neutral[i["7.1"]])
-        gaps = np.linalg.norm(p[:, None] - p[None], axis=-1)
-        ref = np.linalg.norm(MODEL.neutral[:, None] - MODEL.neutral[None], axis=-1)
+        assert np.array_equal(p[list(body)], MODEL.neutral[list(body)])  # the torso stays
+        gaps = np.linalg.norm(p[head, None] - p[None, head], axis=-1)
+        ref = np.linalg.norm(MODEL.neutral[head, None] - MODEL.neutral[None, head], axis=-1)
         np.testing.assert_allclose(gaps, ref, atol=1e-9)
     top = i["11.4"]
     assert MODEL.deform({50: 30000})[top, 0] < -10  # roll > 0 tilts the head to the face's right (-x)

@@ -293,6 +293,9 @@ v("hair_4_l", 38.0, 108.0, z=-20.0)
 v("11.5", 0.0, 113.0, z=-15.0)
 v("7.1", 0.0, -78.0, z=-75.0)
 
+#: vertices of the torso (named by prefix), which the head rotations leave where they are
+BODY = ("neck_b", "neck_s", "chest", "shoulder", "collar")
+
 # ----------------------------------------------------------------------------- drawing
 SKIN_C, SKIN_LINE, SKIN_DARK = "#f2cba8", "#b5805c", "#d9a27c"
 SHAPES: list[dict] = []
@@ -480,8 +483,9 @@ def build() -> dict:
         "fapu": fapu,
         "fat": {"terms": fat},
         "head": {"pivot": index["7.1"], "pitch": 48, "yaw": 49, "roll": 50,
+                 "body": [index[i] for i in ids if i.startswith(BODY)],
                  "rotation": "R = Rz(roll) Ry(yaw) Rx(pitch), angles value * 1e-5 rad: pitch > 0 nods down, "
-                 "yaw > 0 turns to the face's left, roll > 0 tilts to the face's right"},
+                 "yaw > 0 turns to the face's left, roll > 0 tilts to the face's right; the body vertices stay"},
         "view": {"box": [-110.0, -124.0, 110.0, 117.0], "background": "#e6ecf1"},
         "shapes": shapes,
     }

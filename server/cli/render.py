@@ -93,7 +93,13 @@ def run(args: argparse.Namespace) -> int:
         if args.gallery:
             items = []
             for label, word in GALLERY:
-                items.append((label, None if word is None else _array(_values(word, args).values)))
+                if word is None:
+                    items.append((label, None))
+                    continue
+                result = _values(word, args)
+                if result.method == "archetypal":  # name the Table 5 profile the picture shows
+                    label = f"{label} P({result.profile.index})"
+                items.append((label, _array(result.values)))
             image = render.render_gallery(items, cell=size, columns=4, caption=None)
             import io
 
