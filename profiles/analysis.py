@@ -156,14 +156,15 @@ class AnalysisResult:
         dec = np.argmax(self.smoothed[:, [len(ps.emotions) - 1] + list(range(len(ps.emotions) - 1))], axis=1)
         order = [len(ps.emotions) - 1] + list(range(len(ps.emotions) - 1))
         smooth_dec = [ps.emotions[order[d]] for d in dec]
-        counts = {e: smooth_dec.count(e) for e in ps.emotions if smooth_dec.count(e)}
+        raw = self.decisions
+        counts = {e: raw.count(e) for e in ps.emotions if raw.count(e)}
         expressive = {e: c for e, c in counts.items() if e != NEUTRAL}
-        if expressive:
+        if expressive:  # the most frequent decision but neutral; ties: the higher smoothed peak
             top = max(expressive.values())
             cands = [e for e, c in expressive.items() if c == top]
             dominant = max(cands, key=lambda e: self.smoothed[:, ps.emotions.index(e)].max())
             col = ps.emotions.index(dominant)
-            apex = int(np.argmax(self.smoothed[:, col]))
+            apex = int(np.argmax(self.smoothed[:, col] + 1e-6 * self.result.emotion[:, col]))  # ties: the raw peak
             apex_belief = float(self.smoothed[apex, col])
         else:
             dominant, apex, apex_belief = NEUTRAL, None, float(self.smoothed[:, -1].max())
@@ -175,11 +176,12 @@ class AnalysisResult:
             "frames": N,
             "fps": self.track.fps,
             "decisions": counts,
-            "frame_decisions": {e: self.decisions.count(e) for e in ps.emotions if self.decisions.count(e)},
+            "smoothed_decisions": {e: smooth_dec.count(e) for e in ps.emotions if smooth_dec.count(e)},
             "smoothing": {"window_frames": self.window, "method": "centred moving average of the emotion beliefs"},
             "belief_curve": {e: [_num(v, 4) for v in self.smoothed[:, k]] for k, e in enumerate(ps.emotions)},
             "classes": ps.mode,
             "profiles": len(ps) - 1,
+            "unmatched_frames": int(np.sum(self.result.emotion.max(axis=1) <= 0)),
             "notes": list(self.track.notes),
         }
         if apex is not None:
@@ -247,6 +249,7 @@ class AnalysisResult:
             "emotion": decision,
             "profile": ps.labels[self.best_profile(i, decision)] if decision != NEUTRAL else NEUTRAL,
             "beliefs": {e: _num(b, 4) for e, b in zip(ps.emotions, self.result.emotion[i])},
+            "matched": bool(self.result.emotion[i].max() > 0),  # False: no profile, nor neutral, has any belief
         }
         w = self.words[i]
         if w is not None:
