@@ -83,11 +83,16 @@ def default_profiles(intermediate: bool = False, lexicon=None) -> list[Profile]:
 
 
 def _smooth(x: np.ndarray, window: int) -> np.ndarray:
-    if window <= 1 or x.shape[0] <= 1:
-        return x.astype(float)
-    k = np.ones(window)
-    ones = np.convolve(np.ones(x.shape[0]), k, mode="same")
-    return np.stack([np.convolve(x[:, e], k, mode="same") / ones for e in range(x.shape[1])], axis=1)
+    """Centred moving average over ``window`` frames (odd), shortened at the ends of the track."""
+    x = x.astype(float)
+    N = x.shape[0]
+    h = window // 2
+    if h == 0 or N <= 1:
+        return x
+    c = np.vstack([np.zeros((1, x.shape[1])), np.cumsum(x, axis=0)])
+    lo = np.clip(np.arange(N) - h, 0, N)
+    hi = np.clip(np.arange(N) + h + 1, 0, N)
+    return (c[hi] - c[lo]) / (hi - lo)[:, None]
 
 
 def _num(v: float, nd: int) -> float | None:
