@@ -338,6 +338,10 @@ def track_from_json(obj: object, format: str = "native", limits: TrackLimits | N
             raise TrackError(f'"neutral_frame" must be an index into frames (0..{len(frames) - 1 if isinstance(frames, Sequence) else "?"}), got {k!r}')
         neutral = frames[k]
     fps = obj.get("fps", 25.0)
-    if format == "ibug68":
-        return track_from_ibug68(neutral, frames, fps, frame_numbers=obj.get("frame_numbers"), limits=limits)
-    return track_from_mediapipe(neutral, frames, fps, image_size=obj.get("image_size"), frame_numbers=obj.get("frame_numbers"), limits=limits)
+    try:
+        if format == "ibug68":
+            return track_from_ibug68(neutral, frames, fps, frame_numbers=obj.get("frame_numbers"), limits=limits)
+        return track_from_mediapipe(neutral, frames, fps, image_size=obj.get("image_size"), frame_numbers=obj.get("frame_numbers"), limits=limits)
+    except TrackError as exc:
+        message = str(exc).split(": ", 1)[1] if exc.frame is not None or exc.point is not None else str(exc)
+        raise TrackError(f"{format} track: {message}", frame=exc.frame, point=exc.point) from None

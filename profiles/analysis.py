@@ -9,7 +9,11 @@
 3. eqs. 8-11 for all frames at once: belief per profile, per emotion, the
    decision (or neutral);
 4. the FAP vector G estimated from the features (G1 = F37, Sec. 5);
-5. per track: the dominant emotion, its apex frame, a smoothed belief curve.
+5. per track: the dominant emotion (the most frequent decision other than
+   neutral; ties go to the higher smoothed peak), its apex frame (where the
+   smoothed plus the raw belief of that emotion peaks: the middle of a plateau,
+   not a one-frame spike), and the belief curve smoothed by a centred moving
+   average (``smooth`` seconds, shortened at the ends of the track).
 
 **Which profiles.** The 25 archetypal profiles of Table 5 by default;
 ``intermediate=True`` adds the profiles of every synthesisable Table 6 word
@@ -169,7 +173,7 @@ class AnalysisResult:
             cands = [e for e, c in expressive.items() if c == top]
             dominant = max(cands, key=lambda e: self.smoothed[:, ps.emotions.index(e)].max())
             col = ps.emotions.index(dominant)
-            apex = int(np.argmax(self.smoothed[:, col] + 1e-6 * self.result.emotion[:, col]))  # ties: the raw peak
+            apex = int(np.argmax(self.smoothed[:, col] + self.result.emotion[:, col]))  # a peak the neighbours share
             apex_belief = float(self.smoothed[apex, col])
         else:
             dominant, apex, apex_belief = NEUTRAL, None, float(self.smoothed[:, -1].max())

@@ -170,13 +170,13 @@ def learn(
             if j not in observable or vals.size == 0:
                 stats[j] = FapStatistic(e, j, UNVERIFIED, None, None, int(vals.size), "no Table 3 feature observes it")
                 continue
-            m = float(vals.mean())
-            sd = float(vals.std(ddof=1)) if vals.size > 1 else 0.0
+            m = round(float(vals.mean()), 3)  # the file's statistics reproduce its ranges exactly
+            sd = round(float(vals.std(ddof=1)), 3) if vals.size > 1 else 0.0
             threshold = max(noise, 2 * sd / math.sqrt(vals.size))
             if abs(m) <= threshold:
-                stats[j] = FapStatistic(e, j, UNVERIFIED, round(m, 3), round(sd, 3), int(vals.size), f"|mean| <= {threshold:.1f}: the data do not show it moving")
+                stats[j] = FapStatistic(e, j, UNVERIFIED, m, sd, int(vals.size), f"|mean| <= {threshold:.1f}: the data do not show it moving")
                 continue
-            stats[j] = FapStatistic(e, j, MEASURED, round(m, 3), round(sd, 3), int(vals.size))
+            stats[j] = FapStatistic(e, j, MEASURED, m, sd, int(vals.size))
             ranges[j] = initial_range(m, sd, unidirectional=not fap(j).bidirectional)
         outside = []
         for j in sorted(observable - vocab[e]):
