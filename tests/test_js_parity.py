@@ -1,0 +1,371 @@
+"""The browser's decoder and face model against the Python reference, in node (``node`` on PATH).
+
+The same bytes must decode to the same events in Python (``protocol.codec.Decoder``) and in
+JavaScript (``client/web/decoder.js``): frame index, time, mode, mask and every FAP value bit for
+bit, control messages field for field, losses and resyncs at the same messages, and refusals
+(damaged or malformed messages) at the same messages. The streams are random (every prediction
+mode, masks that change, index gaps, several quantisers and groupings), the real ``.fap`` files of
+``shared/data/fap``, and animations synthesised from emotion words; then the same streams with
+messages dropped and bytes damaged. The face model's deformation in ``client/web/face.js`` must
+give the vertices of ``client/face_model.py`` for the same frames.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import pathlib
+import shutil
+import subprocess
+
+import msgpack
+import numpy as np
+import pytest
+
+from protocol import messages as M
+from protocol.codec import Control, Decoder, Encoder, Frame, Loss, Resynced, StreamConfig, encode_fapfile
+from protocol.errors import ProtocolError
+from protocol.fapfile import read_fap
+from protocol.quantize import steps
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+SCRIPT = ROOT / "tests" / "js" / "decoder_parity.mjs"
+NODE = shutil.which("node")
+
+pytestmark = pytest.mark.skipif(NODE is None, reason="node is not installed (tests/install.sh installs Debian's nodejs)")
+
+
+def run_node(job: dict) -> dict:
+    r = subprocess.run([NODE, str(SCRIPT)], input=json.dumps(job), capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert r.returncode == 0, f"node failed:\n{r.stderr[-4000:]}"
+    return json.loads(r.stdout)
+
+
+def b64(data: bytes) -> str:
+    return base64.b64encode(bytes(data)).decode()
+
+
+# ---------------------------------------------------------------- Python side in the same shape as the node output
+
+
+def py_event(ev) -> dict:
+    if isinstance(ev, Frame):
+        return {
+            "kind": "frame",
+            "index": ev.index,
+            "time": ev.time,
+            "intra": ev.intra,
+            "mode": ev.mode,
+            "mask": ev.mask.tolist(),
+            "values": ev.values.tolist(),
+            "held": ev.held.tolist(),
+        }
+    if isinstance(ev, Control):
+        return {"kind": "control", "message": json.loads(json.dumps(ev.message.to_dict()))}
+    if isinstance(ev, Loss):
+        return {"kind": "loss", "expectedSeq": ev.expected_seq, "gotSeq": ev.got_seq, "messagesLost": ev.messages_lost}
+    if isinstance(ev, Resynced):
+        return {"kind": "resynced", "index": ev.index, "framesLost": ev.frames_lost}
+    raise AssertionError(f"unknown event {ev!r}")
+
+
+def py_decode(messages: list[bytes]) -> list[dict]:
+    dec = Decoder()
+    out = []
+    for m in messages:
+        try:
+            out.append({"events": [py_event(ev) for ev in dec.receive(m)]})
+        except ProtocolError as exc:
+            out.append({"error": str(exc)})
+    return out
+
+
+def compare(name: str, py: list[dict], js: list[dict]) -> dict:
+    """Assert message-by-message equality; returns counts (frames, modes, errors) for coverage checks."""
+    assert len(py) == len(js), name
+    counts = {"frames": 0, "errors": 0, "loss": 0, "resynced": 0, "modes": set()}
+    for i, (a, b) in enumerate(zip(py, js)):
+        where = f"{name}, message {i}"
+        if "error" in a:
+            assert "error" in b, f"{where}: Python refused it ({a['error']}) but JavaScript decoded {b['events'][:1]}"
+            assert b["error"], where
+            counts["errors"] += 1
+            continue
+        assert "events" in b, f"{where}: JavaScript refused it ({b['error']}) but Python decoded it"
+        assert len(a["events"]) == len(b["events"]), f"{where}: {len(a['events'])} events in Python, {len(b['events'])} in JavaScript"
+        for ea, eb in zip(a["events"], b["events"]):
+            if ea["kind"] == "frame":
+                eb = {k: v for k, v in eb.items() if k != "q"}
+                counts["frames"] += 1
+                counts["modes"].add(ea["mode"])
+            else:
+                counts[ea["kind"]] = counts.get(ea["kind"], 0) + 1
+            assert ea == eb, f"{where}: Python {str(ea)[:300]} != JavaScript {str(eb)[:300]}"
+    return counts
+
+
+def check_streams(streams: dict[str, list[bytes]]) -> dict:
+    out = run_node({"streams": [{"name": k, "messages": [b64(m) for m in v]} for k, v in streams.items()]})
+    total = {"frames": 0, "errors": 0, "loss": 0, "resynced": 0, "modes": set()}
+    for s in out["streams"]:
+        c = compare(s["name"], py_decode(streams[s["name"]]), s["results"])
+        for k in ("frames", "errors", "loss", "resynced"):
+            total[k] += c.get(k, 0)
+        total["modes"] |= c["modes"]
+    return total
+
+
+# ---------------------------------------------------------------- streams
+
+
+def random_stream(seed: int) -> list[bytes]:
+    """A random stream: random FAP set, quantiser, grouping, intra interval; random walks, jumps, mask changes, index gaps."""
+    rng = np.random.default_rng(seed)
+    faps = tuple(sorted(rng.choice(np.arange(3, 69), size=int(rng.integers(1, 67)), replace=False).tolist()))
+    cfg = StreamConfig(
+        fps=float(rng.choice([10.0, 25.0, 30.0, 60.0, 12.5])),
+        fap_quant=int(rng.choice([1, 1, 2, 5, 31])),
+        faps=faps,
+        intra_interval=int(rng.choice([1, 7, 25, 100])),
+        frames_per_message=int(rng.choice([1, 1, 3, 10])),
+    )
+    enc = Encoder(cfg)
+    out = [enc.hello()]
+    st = steps(cfg.fap_quant)
+    fap_mask = cfg.fap_mask
+    mask = fap_mask & (rng.random(68) < 0.7)
+    shape = rng.normal(0, 200, 68) * st
+    v = np.zeros(68)
+    index = int(rng.integers(0, 1000))
+    for k in range(int(rng.integers(30, 160))):
+        r = rng.random()
+        if r < 0.1:
+            mask = fap_mask & (rng.random(68) < 0.7)
+        if r < 0.3:
+            v = v + rng.normal(0, 30, 68) * st  # random walk
+        elif r < 0.6:
+            v = shape * np.sin(k / 7.0)  # one shape under an envelope (scaled-shape mode)
+        elif r < 0.65:
+            v = rng.choice([-1, 1], 68) * 32000 * st * rng.random(68)  # near the largest quantised values
+        # else hold
+        step = 1 if rng.random() < 0.9 else int(rng.choice([2, 3, 17, 1000, 100000]))
+        index += step
+        out += enc.encode(np.clip(v, -32700 * st, 32700 * st), mask, index=index)
+        if rng.random() < 0.03:
+            enc.request_intra()
+        if rng.random() < 0.05:
+            out += enc.flush()
+    out += enc.end()
+    return out
+
+
+def synthesised_streams() -> dict[str, list[bytes]]:
+    from profiles.synthesis import synthesize
+
+    out = {}
+    for i, word in enumerate(("worried", "terrified", "guilty", "delighted", "angry", "surprised", "disgusted", "sad")):
+        f = synthesize(word, seed=None if i % 2 else i).animate(fps=25.0, onset=0.4, apex=0.5, offset=0.4)
+        out[f"synth-{word}"] = encode_fapfile(f, StreamConfig(fps=25.0, faps=tuple(f.faps), intra_interval=25, frames_per_message=1 + i % 3))
+    return out
+
+
+def real_streams(fap_dir: pathlib.Path) -> dict[str, list[bytes]]:
+    out = {}
+    files = sorted(fap_dir.glob("*.fap"))
+    assert files, f"no .fap files in {fap_dir}"
+    for p in files:
+        f = read_fap(p)
+        out[f"real-{p.stem}"] = encode_fapfile(f)
+        out[f"real-{p.stem}-q2-group5"] = encode_fapfile(f, StreamConfig(fps=f.fps, faps=tuple(f.faps), fap_quant=2, frames_per_message=5, intra_interval=40))
+    return out
+
+
+# ---------------------------------------------------------------- tests
+
+
+def test_quant_steps_match_the_fap_table():
+    out = run_node({})
+    assert out["quant_step"][2:] == steps(1)[2:].tolist()
+
+
+def test_random_streams_decode_identically():
+    # seed 39 is left out: the Python encoder cannot code one of its frames (a cross-FAP prediction leaves a
+    # residual over 2^20; reported to the protocol engineer), so there are no bytes to compare
+    streams = {f"random-{seed}": random_stream(seed) for seed in range(39)}
+    counts = check_streams(streams)
+    assert counts["frames"] > 2000
+    assert counts["modes"] == {"intra", "hold", "velocity", "scale"}, counts["modes"]
+
+
+def test_real_fap_files_decode_identically(fap_dir):
+    counts = check_streams(real_streams(fap_dir))
+    assert counts["frames"] > 1000
+    assert counts["errors"] == 0
+
+
+def test_synthesised_animations_decode_identically():
+    counts = check_streams(synthesised_streams())
+    assert {"intra", "scale"} <= counts["modes"]
+    assert counts["errors"] == 0
+
+
+def test_lost_messages_give_the_same_loss_and_resync():
+    rng = np.random.default_rng(7)
+    streams = {}
+    for name, msgs in list(synthesised_streams().items())[:4] + [(f"random-{s}", random_stream(s)) for s in (3, 11, 19)]:
+        keep = [m for i, m in enumerate(msgs) if i == 0 or M.is_control(m) or rng.random() > 0.15]
+        streams[f"{name}-dropped"] = keep
+    counts = check_streams(streams)
+    assert counts["loss"] > 0 and counts["resynced"] > 0
+
+
+def test_damaged_messages_are_refused_at_the_same_messages():
+    rng = np.random.default_rng(11)
+    streams = {}
+    for s in range(12):
+        msgs = random_stream(100 + s)
+        damaged = []
+        for i, m in enumerate(msgs):
+            m = bytearray(m)
+            if i and not M.is_control(bytes(m)) and len(m) > 2 and rng.random() < 0.3:
+                kind = rng.integers(0, 3)
+                if kind == 0:
+                    pos = int(rng.integers(2, len(m)))
+                    m[pos] ^= 1 << int(rng.integers(0, 8))
+                elif kind == 1:
+                    m = m[: int(rng.integers(2, len(m)))]
+                else:
+                    m += bytes([int(rng.integers(0, 256))])
+            damaged.append(bytes(m))
+        streams[f"damaged-{s}"] = damaged
+    counts = check_streams(streams)
+    assert counts["errors"] > 20  # damage was detected, by both, at the same messages
+
+
+def test_garbage_is_refused_like_python():
+    frames = random_stream(5)
+    hello = frames[0]
+    cases = {
+        "frame-before-hello": [frames[1]],
+        "empty": [hello, b""],
+        "unknown-kind": [hello, b"\xc3\x00\x00"],
+        "one-byte": [hello, b"\x40"],
+        "bad-leb128": [hello, b"\x40\x00\xff\xff\xff\xff\xff\xff"],
+        "overlong-leb128": [hello, b"\x40\x00\x80\x00"],
+        "p-before-intra": [hello, b"\x00\x05\x12"],
+        "seq-jump": [hello, frames[1], b"\x00\x09"],
+    }
+    check_streams(cases)
+
+
+def control_cases() -> list[bytes]:
+    good = [
+        M.Hello(),
+        M.Hello(fps=12.5, fap_quant=7, faps=(3, 4, 19, 20), intra_interval=9, frames_per_message=4, channel="room-1"),
+        M.Subscribe(channel="lobby", versions=(1, 2)),
+        M.Unsubscribe(channel="lobby"),
+        M.Play(word="worried", intensity=0.5, onset=0.25, apex=2.0, offset=1.0, channel="c", profile=3),
+        M.Error(code="unknown-word", message="no such word: 'wurried'"),
+        M.Stats(values={"event": "lost", "frames_lost": 12, "rate": 0.5}),
+        M.End(reason="shutdown", frames=1234),
+        M.End(),
+        M.Beliefs(emotions={"fear": 0.7, "joy": 0.1}, frame=42, profiles={"fear P(1)": 0.6}, best="fear"),
+        M.Resync(channel="lobby"),
+        M.Resync(),
+    ]
+    raw = [M.encode_message(m) for m in good]
+    pk = lambda d: msgpack.packb(d, use_bin_type=True)  # noqa: E731
+    hello = M.Hello().to_dict()
+    raw += [
+        pk({"type": "hello", **{k: v for k, v in hello.items() if k != "type"}, "version": 2}),
+        pk({**hello, "fap_quant": 1.0}),
+        pk({**hello, "fap_quant": 0}),
+        pk({**hello, "fps": 0}),
+        pk({**hello, "fps": 25}),
+        pk({**hello, "faps": [3, 3, 4]}),
+        pk({**hello, "faps": [2, 3]}),
+        pk({**hello, "intra_interval": True}),
+        pk({**hello, "frames_per_message": None}),
+        pk({**hello, "channel": None, "extra": [1, {"x": b"\x00"}]}),
+        pk({k: v for k, v in hello.items() if k != "fps"}),
+        pk({"type": "play", "word": "   "}),
+        pk({"type": "play", "word": "joy", "intensity": 11}),
+        pk({"type": "play", "word": "joy", "profile": 1.5}),
+        pk({"type": "play", "word": "x" * 129}),
+        pk({"type": "stats", "values": {"a": True}}),
+        pk({"type": "stats", "values": {"a": float("nan")}}),
+        pk({"type": "stats", "values": []}),
+        pk({"type": "beliefs", "emotions": {"fear": "high"}}),
+        pk({"type": "beliefs", "emotions": {"fear": 1}, "frame": -1}),
+        pk({"type": "end", "frames": 2**40}),
+        pk({"type": "end", "reason": None}),
+        pk({"type": "error", "code": "c" * 65, "message": ""}),
+        pk({"type": "nope"}),
+        pk({"type": 3}),
+        pk({"type": None}),
+        pk({}),
+        pk({"type": "resync"}) + b"\x00",
+        b"\x81\xa4type",
+        b"\x81\xa4type\xa2\xff\xfe",
+        b"\x81\xc1\x00",
+        b"\x81\x01\x02",
+        pk({"type": "subscribe", "channel": "c", "versions": []}),
+        pk({"type": "subscribe", "channel": "c", "versions": [1, -1]}),
+        pk({"type": "error", "code": "é" * 64, "message": "ünïcödé ✓"}),
+        msgpack.packb({"type": "end", "reason": "x"}, use_single_float=True),
+        pk({"type": "beliefs", "emotions": {"fear": 0.25}, "profiles": None, "best": None}),
+    ]
+    return raw
+
+
+def test_control_messages_decode_identically():
+    cases = control_cases()
+    out = run_node({"msgpack": [b64(c) for c in cases]})["msgpack"]
+    errors = 0
+    for i, (data, js) in enumerate(zip(cases, out)):
+        try:
+            py = json.loads(json.dumps(M.decode_message(data).to_dict()))
+        except ProtocolError as exc:
+            assert "error" in js, f"case {i}: Python refused ({exc}), JavaScript read {js.get('message')}"
+            errors += 1
+            continue
+        assert "message" in js, f"case {i}: JavaScript refused ({js['error']}), Python read {py}"
+        assert js["message"] == py, f"case {i}"
+    assert 15 < errors < len(cases) - 10
+
+
+# ---------------------------------------------------------------- face model
+
+
+def deform_frames() -> list[tuple[np.ndarray, np.ndarray | None]]:
+    from profiles.synthesis import synthesize
+
+    out: list[tuple[np.ndarray, np.ndarray | None]] = [(np.zeros(68), None)]
+    for word in ("worried", "terrified", "guilty", "delighted", "angry", "disgusted"):
+        v = np.zeros(68)
+        for j, x in synthesize(word).values.items():
+            v[j - 1] = x
+        out.append((v, None))
+    rng = np.random.default_rng(3)
+    for k in range(6):
+        v = rng.normal(0, 150, 68)
+        v[:2] = 0
+        v[47:50] = rng.normal(0, 8000, 3) if k % 2 else 0  # head pitch, yaw, roll
+        mask = rng.random(68) < 0.6 if k >= 3 else None  # the F53/F54 gates of 8.3/8.4 either way
+        out.append((v, mask))
+    return out
+
+
+def test_face_deformation_matches_python():
+    from client.face_model import MODEL_PATH, load_model
+
+    model = load_model()
+    frames = deform_frames()
+    job = {"deform": {"model": str(MODEL_PATH), "frames": [{"values": v.tolist(), "mask": None if m is None else m.tolist()} for v, m in frames]}}
+    js = np.array(run_node(job)["deform"])
+    for i, (v, m) in enumerate(frames):
+        py = model.deform(v, m)
+        assert js[i].shape == py.shape
+        np.testing.assert_allclose(js[i], py, rtol=0, atol=1e-9, err_msg=f"frame {i}")
+    # the frames do move the face (the comparison is not of neutral faces only)
+    assert np.abs(js[1:] - js[0]).max() > 1.0
