@@ -127,6 +127,8 @@ class ProfileSet:
         object.__setattr__(self, "_a", np.nan_to_num(a).astype(np.float32))
         object.__setattr__(self, "_b", (1.0 + np.nan_to_num(a) * h).astype(np.float32))
         object.__setattr__(self, "_cls", cls.astype(np.float32))
+        for name in ("_c", "_a", "_b"):
+            object.__setattr__(self, name + "T", np.ascontiguousarray(getattr(self, name).T[:, None, :]))
 
     def describe(self) -> list[dict]:
         """Per row: label, emotion, the features it has classes on, the FAPs no feature observes."""
@@ -213,7 +215,7 @@ class Beliefs:
         return [self.pset.emotions[i] for i in self.decision]
 
 
-CHUNK_ELEMENTS = 1 << 18  # ~1 MB of float32 per chunk: stays in cache
+CHUNK_ELEMENTS = 1 << 16  # 256 kB of float32 per chunk: stays in L2
 
 
 def profile_belief(features: np.ndarray, pset: ProfileSet) -> tuple[np.ndarray, np.ndarray]:
@@ -225,19 +227,22 @@ def profile_belief(features: np.ndarray, pset: ProfileSet) -> tuple[np.ndarray, 
     N = F.shape[0]
     K = len(pset)
     out = np.empty((N, K), dtype=np.float32)
-    c, a, b = pset._c, pset._a, pset._b
+    # layout (features, frames, profiles): every step is a contiguous elementwise kernel, and eq. 8's
+    # product over the 15 classes is 14 elementwise multiplications of (frames, profiles) slabs
+    c, a, b = pset._cT, pset._aT, pset._bT
+    FT = np.ascontiguousarray(F.T)
     step = max(1, CHUNK_ELEMENTS // (K * 15))
-    buf = np.empty((min(step, N), K, 15), dtype=np.float32)
+    buf = np.empty((15, min(step, N), K), dtype=np.float32)
     for s in range(0, N, step):
-        x = F[s : s + step]
-        t = buf[: x.shape[0]]
-        np.subtract(x[:, None, :], c, out=t)
+        x = FT[:, s : s + step]
+        t = buf[:, : x.shape[1]]
+        np.subtract(x[:, :, None], c, out=t)
         np.abs(t, out=t)
         np.multiply(t, a, out=t)
         np.subtract(b, t, out=t)
         np.fmin(t, 1.0, out=t)  # NaN (unobserved) -> 1: the class drops out of the product
         np.fmax(t, 0.0, out=t)
-        np.prod(t, axis=2, out=out[s : s + step])
+        np.multiply.reduce(t, axis=0, out=out[s : s + step])
     observed = np.isfinite(F).astype(np.float32) @ pset._cls.T  # (N, K)
     with np.errstate(divide="ignore"):
         np.power(out, np.where(observed > 0, 1.0 / observed, 1.0).astype(np.float32), out=out)
