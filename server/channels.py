@@ -66,8 +66,9 @@ class Subscriber:
     ``offer()`` is synchronous and never blocks; ``run()`` writes the queue to ``send``.
     """
 
-    def __init__(self, send: SendFn, close: CloseFn, *, queue_frames: int, max_lag: float, counters: Counters, name: str = "") -> None:
+    def __init__(self, send: SendFn, close: CloseFn, *, queue_frames: int, max_lag: float, counters: Counters, name: str = "", asgi: bool = False) -> None:
         self.send = send
+        self.asgi = asgi  #: ``send`` is the raw ASGI send (takes the event dict): one layer less per frame
         self._close = close
         self.limit = queue_frames
         self.max_lag = max_lag
@@ -157,6 +158,8 @@ class Subscriber:
         loop = asyncio.get_running_loop()
         queue = self.queue
         counters = self.counters
+        send = self.send
+        asgi = self.asgi
         try:
             while True:
                 if not queue:
@@ -170,7 +173,10 @@ class Subscriber:
                 if type(message) is _Lost:
                     self.lost_total += message.frames
                     message = wire.control("stats", values={"event": "lost", "frames_lost": message.frames, "reason": "subscriber queue full"})
-                await self.send(message)
+                if asgi:
+                    await send({"type": "websocket.send", "bytes": message})
+                else:
+                    await send(message)
                 self.sent += 1
                 if message[0] < 0x80:
                     counters.frames_sent += 1

@@ -174,7 +174,10 @@ async def stream(websocket: WebSocket, channel: str):
     async def _close(code: int, reason: str) -> None:
         await websocket.close(code, reason)
 
-    sub = Subscriber(websocket.send_bytes, _close, queue_frames=s.queue_frames, max_lag=s.max_lag_seconds, counters=hub.counters, name=channel)
+    # the raw ASGI send of the accepted socket (starlette keeps it as _send): the per-frame path skips
+    # starlette's state checks, which the accept above has already passed
+    raw = getattr(websocket, "_send", None)
+    sub = Subscriber(raw or websocket.send_bytes, _close, queue_frames=s.queue_frames, max_lag=s.max_lag_seconds, counters=hub.counters, name=channel, asgi=raw is not None)
     try:
         ch.add(sub)
     except WsRefusal as r:

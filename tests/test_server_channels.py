@@ -251,34 +251,27 @@ def test_security_refusals_say_which_check(srv):
 
 
 def test_subscriber_and_channel_limits(srv):
-    open_ = [connect(srv.ws_url + "/stream/full") for _ in range(3)]
-    try:
-        for ws in open_:
-            ws.recv(timeout=5)
+    import contextlib
+
+    with contextlib.ExitStack() as stack:
+        for _ in range(3):
+            stack.enter_context(connect(srv.ws_url + "/stream/full")).recv(timeout=5)
         with connect(srv.ws_url + "/stream/full") as extra:
             code, reason = _closed(extra)
         assert code == 1013 and "EMOFACE_MAX_SUBSCRIBERS" in reason
-    finally:
-        for ws in open_:
-            ws.close()
-    held = []
-    try:
+    with contextlib.ExitStack() as stack:
         refused = None
         for i in range(20):  # open channels until the limit refuses one (idle ones are reaped meanwhile)
-            ws = connect(srv.ws_url + f"/stream/lim{i}")
+            ws = stack.enter_context(connect(srv.ws_url + f"/stream/lim{i}"))
             try:
                 ws.recv(timeout=5)
             except ConnectionClosed as exc:
                 refused = (exc.rcvd.code, exc.rcvd.reason)
                 break
-            held.append(ws)
         assert refused is not None and refused[0] == 1013 and "EMOFACE_MAX_CHANNELS" in refused[1]
         assert len(srv.get("/channels").json()["channels"]) == 14
         r = srv.post("/channels/onemore/play", json={"word": "sad"}, headers=AUTH)
         assert r.status_code == 429 and r.json()["limit"] == "channels"
-    finally:
-        for ws in held:
-            ws.close()
     deadline = time.monotonic() + 10
     while srv.get("/channels").json()["channels"] and time.monotonic() < deadline:
         time.sleep(0.2)

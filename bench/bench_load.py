@@ -1,0 +1,397 @@
+"""Load benchmark: N websocket subscribers on one channel at 25 fps, ours beside a bare ``websockets`` server.
+
+    python3 bench/bench_load.py [--subscribers 1000] [--seconds 10] [--ws websockets-sansio,wsproto] [--rest-seconds 3]
+
+Everything runs on loopback: the server under test (``emoface serve`` subprocess), and a separate
+client process holding N raw websocket connections (a minimal RFC 6455 reader on asyncio, so the
+client is not the bottleneck). For each frame message the client computes the frame's index
+(intra index + sequence number, protocol/SPEC.md) and its latency = receipt time - (channel epoch +
+index / fps): from the frame's due time on the channel clock to its receipt.
+
+Reported per server: delivered and lost frames (seq gaps and the server's "lost" notices), p50/p99
+latency, server CPU (% of one core) and peak RSS, subscribers keeping up (no loss), and fan-out
+throughput as frames delivered per server CPU-second. The ceiling is a bare ``websockets`` server
+broadcasting (``websockets.broadcast``) a stream encoded by the same protocol encoder from the same
+animation to the same clients; ours is given as a ratio of it. Also: RSS per idle subscriber ->
+idle connections per GB, and REST ``/synthesize`` requests/s beside ``/healthz`` of the same app.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import base64
+import json
+import os
+import pathlib
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+WORD = "angry"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def proc_cpu(pid: int) -> float:
+    """utime + stime of a process, seconds."""
+    fields = pathlib.Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def proc_mem(pid: int, key: str) -> int:
+    for line in pathlib.Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith(key + ":"):
+            return int(line.split()[1]) * 1024
+    return 0
+
+
+def wait_http(port: int, path: str = "/healthz", timeout: float = 30) -> None:
+    import httpx
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            httpx.get(f"http://127.0.0.1:{port}{path}", timeout=1)
+            return
+        except httpx.HTTPError:
+            time.sleep(0.05)
+    raise RuntimeError(f"no server on port {port}")
+
+
+# ---------------------------------------------------------------- the client process
+
+
+def leb128(data: bytes, pos: int) -> int:
+    n = shift = 0
+    while True:
+        b = data[pos]
+        n |= (b & 0x7F) << shift
+        pos += 1
+        if b < 0x80:
+            return n
+        shift += 7
+
+
+class Reader(asyncio.Protocol):
+    """One subscriber: handshake, then unmasked server frames parsed in place."""
+
+    def __init__(self, path: bytes, state) -> None:
+        self.path = path
+        self.st = state
+        self.buf = bytearray()
+        self.open = False
+        self.base = None  # (intra index, intra seq)
+        self.expect = None
+        self.delivered = 0
+        self.lost = 0
+        self.notices = 0
+        self.lat: list[float] = []
+        self.closed = None
+
+    def connection_made(self, transport) -> None:
+        self.t = transport
+        key = base64.b64encode(os.urandom(16))
+        transport.write(b"GET " + self.path + b" HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Key: " + key + b"\r\nSec-WebSocket-Version: 13\r\n\r\n")
+
+    def data_received(self, data: bytes) -> None:
+        buf = self.buf
+        buf += data
+        if not self.open:
+            end = buf.find(b"\r\n\r\n")
+            if end < 0:
+                return
+            if not buf.startswith(b"HTTP/1.1 101"):
+                self.closed = bytes(buf[:60])
+                self.t.close()
+                return
+            del buf[: end + 4]
+            self.open = True
+            self.st["connected"] += 1
+        now = time.time()
+        pos, n = 0, len(buf)
+        while n - pos >= 2:
+            b0, b1 = buf[pos], buf[pos + 1]
+            ln, off = b1 & 0x7F, 2
+            if ln == 126:
+                if n - pos < 4:
+                    break
+                ln, off = int.from_bytes(buf[pos + 2 : pos + 4], "big"), 4
+            elif ln == 127:
+                if n - pos < 10:
+                    break
+                ln, off = int.from_bytes(buf[pos + 2 : pos + 10], "big"), 10
+            if n - pos < off + ln:
+                break
+            p = pos + off
+            op = b0 & 0x0F
+            if op == 2 and ln >= 2:
+                self.message(buf, p, ln, now)
+            elif op == 8:
+                self.closed = int.from_bytes(buf[p : p + 2], "big") if ln >= 2 else 1005
+            pos = p + ln
+        del buf[:pos]
+
+    def message(self, buf, p: int, ln: int, now: float) -> None:
+        first = buf[p]
+        st = self.st
+        if first < 0x80:
+            seq = ((first & 0x3F) << 8) | buf[p + 1]
+            if first & 0x40:
+                self.base = (leb128(buf, p + 2), seq)
+            if not st["measuring"]:
+                self.expect = (seq + 1) & 0x3FFF
+                return
+            if self.expect is not None and seq != self.expect:
+                self.lost += (seq - self.expect) & 0x3FFF
+            self.expect = (seq + 1) & 0x3FFF
+            self.delivered += 1
+            if self.base is not None:
+                idx = self.base[0] + ((seq - self.base[1]) & 0x3FFF)
+                self.lat.append(now - (st["epoch"] + idx / st["fps"]))
+        elif st["measuring"] and b"lost" in bytes(buf[p : p + ln]):
+            import msgpack
+
+            msg = msgpack.unpackb(bytes(buf[p : p + ln]))
+            self.notices += int(msg.get("values", {}).get("frames_lost", 0))
+
+    def connection_lost(self, exc) -> None:
+        if self.closed is None:
+            self.closed = "lost"
+
+
+async def client_main(args) -> None:
+    """--client: connect N readers, print "ready", wait for "go EPOCH FPS" on stdin, measure, print JSON."""
+    loop = asyncio.get_running_loop()
+    st = {"connected": 0, "measuring": False, "epoch": 0.0, "fps": 25.0}
+    readers = []
+    path = args.path.encode()
+    t0 = time.monotonic()
+    for i in range(args.subscribers):
+        r = Reader(path, st)
+        await loop.create_connection(lambda r=r: r, "127.0.0.1", args.port)
+        readers.append(r)
+        if i % 100 == 99:
+            await asyncio.sleep(0.01)
+    while st["connected"] < args.subscribers and time.monotonic() - t0 < 60:
+        await asyncio.sleep(0.05)
+    print(json.dumps({"ready": st["connected"], "connect_seconds": round(time.monotonic() - t0, 2)}), flush=True)
+    line = await loop.run_in_executor(None, sys.stdin.readline)
+    _, epoch, fps, seconds = line.split()
+    st["epoch"], st["fps"] = float(epoch), float(fps)
+    cpu0 = time.process_time()
+    st["measuring"] = True
+    await asyncio.sleep(float(seconds))
+    st["measuring"] = False
+    cpu = time.process_time() - cpu0
+    lat = sorted(x for r in readers for x in r.lat)
+    q = lambda f: lat[min(len(lat) - 1, int(f * len(lat)))] * 1000 if lat else float("nan")  # noqa: E731
+    out = {
+        "subscribers": args.subscribers,
+        "connected": st["connected"],
+        "delivered": sum(r.delivered for r in readers),
+        "lost": sum(r.lost for r in readers),
+        "lost_notified": sum(r.notices for r in readers),
+        "keeping_up": sum(1 for r in readers if r.lost == 0 and r.delivered > 0),
+        "p50_ms": round(q(0.5), 2),
+        "p99_ms": round(q(0.99), 2),
+        "max_ms": round(lat[-1] * 1000, 2) if lat else None,
+        "client_cpu": round(cpu / float(seconds), 3),
+        "closed": sum(1 for r in readers if r.closed is not None),
+    }
+    print(json.dumps(out), flush=True)
+    for r in readers:
+        r.t.close()
+
+
+# ---------------------------------------------------------------- the bare websockets ceiling
+
+
+def baseline_messages(fps: float, frames: int) -> list[bytes]:
+    """The stream our channel sends for a held `play` of WORD: same encoder, same animation."""
+    from profiles.animation import Animator
+    from profiles.synthesis import synthesize
+    from protocol.codec import Encoder, StreamConfig
+
+    enc = Encoder(StreamConfig(fps=fps, intra_interval=round(fps), frames_per_message=1, clamp=True))
+    anim = Animator(fps)
+    anim.play(synthesize(WORD).values, 0.5, 1.0, 0.5, hold=True)
+    out = [enc.hello()]
+    for i in range(frames):
+        _, values, mask = anim.step()
+        out.extend(enc.encode(values, mask, i))
+    return out
+
+
+async def baseline_main(args) -> None:
+    """--baseline: a bare websockets server broadcasting the stream at fps (prints its epoch)."""
+    from websockets.asyncio.server import broadcast, serve
+
+    fps = args.fps
+    msgs = baseline_messages(fps, int(fps * 600))
+    hello, frames = msgs[0], msgs[1:]
+    conns = set()
+
+    async def handler(ws):
+        await ws.send(hello)
+        conns.add(ws)
+        try:
+            await ws.wait_closed()
+        finally:
+            conns.discard(ws)
+
+    async with serve(handler, "127.0.0.1", args.port, compression=None, max_queue=16, ping_interval=None, backlog=4096):
+        epoch = time.time()
+        print(json.dumps({"epoch": epoch}), flush=True)
+        for i, m in enumerate(frames):
+            delay = epoch + i / fps - time.time()
+            if delay > 0:
+                await asyncio.sleep(delay)
+            broadcast(conns, m)
+
+
+# ---------------------------------------------------------------- orchestration
+
+
+def run_load(kind: str, n: int, seconds: float, fps: float = 25.0) -> dict:
+    port = free_port()
+    env = {k: v for k, v in os.environ.items() if not k.startswith("EMOFACE_")}
+    env.update(PYTHONPATH=str(ROOT), EMOFACE_MAX_SUBSCRIBERS=str(n + 100), EMOFACE_RATE_LIMIT="100000", EMOFACE_RATE_BURST="100000", EMOFACE_FPS=str(fps))
+    if kind == "baseline":
+        server = subprocess.Popen([sys.executable, __file__, "--baseline", "--port", str(port), "--fps", str(fps)], env=env, stdout=subprocess.PIPE, text=True)
+        epoch = json.loads(server.stdout.readline())["epoch"]
+        path = "/"
+    else:
+        server = subprocess.Popen([sys.executable, "-m", "server.cli", "serve", "--port", str(port), "--ws", kind], cwd=ROOT, env=env, stdout=subprocess.DEVNULL)
+        wait_http(port)
+        path = "/stream/load"
+    time.sleep(0.5)
+    rss0 = proc_mem(server.pid, "VmRSS")
+    client = subprocess.Popen([sys.executable, __file__, "--client", "--port", str(port), "--path", path, "--subscribers", str(n)], env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    ready = json.loads(client.stdout.readline())
+    time.sleep(1.0)
+    rss_idle = proc_mem(server.pid, "VmRSS")
+    if kind != "baseline":
+        import httpx
+
+        httpx.post(f"http://127.0.0.1:{port}/channels/load/play", json={"word": WORD, "onset": 0.5, "apex": 1.0, "offset": 0.5, "hold": True}, timeout=10).raise_for_status()
+        epoch = httpx.get(f"http://127.0.0.1:{port}/channels/load", timeout=10).json()["epoch"]
+    time.sleep(1.5)  # past the onset
+    cpu0, t0 = proc_cpu(server.pid), time.monotonic()
+    client.stdin.write(f"go {epoch} {fps} {seconds}\n")
+    client.stdin.flush()
+    result = json.loads(client.stdout.readline())
+    cpu = (proc_cpu(server.pid) - cpu0) / (time.monotonic() - t0)
+    result.update(
+        server=kind,
+        connect_seconds=ready["connect_seconds"],
+        server_cpu=round(cpu, 3),
+        peak_rss_mb=round(proc_mem(server.pid, "VmHWM") / 2**20, 1),
+        rss_per_idle_sub_kb=round((rss_idle - rss0) / max(1, ready["ready"]) / 1024, 1),
+        frames_per_s=round(result["delivered"] / seconds),
+        frames_per_cpu_s=round(result["delivered"] / seconds / cpu) if cpu > 0 else None,
+    )
+    client.wait(30)
+    server.send_signal(signal.SIGTERM)
+    try:
+        server.wait(20)
+    except subprocess.TimeoutExpired:
+        server.kill()
+    return result
+
+
+async def _http_load(port: int, path: str, seconds: float, conns: int = 8) -> float:
+    request = f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n".encode()
+    done = 0
+    stop = time.monotonic() + seconds
+
+    async def one():
+        nonlocal done
+        reader, writer = await asyncio.open_connection("127.0.0.1", port)
+        while time.monotonic() < stop:
+            writer.write(request)
+            head = await reader.readuntil(b"\r\n\r\n")
+            length = int(next(line.split(b":")[1] for line in head.split(b"\r\n") if line.lower().startswith(b"content-length")))
+            await reader.readexactly(length)
+            done += 1
+        writer.close()
+
+    t0 = time.monotonic()
+    await asyncio.gather(*(one() for _ in range(conns)))
+    return done / (time.monotonic() - t0)
+
+
+def run_rest(seconds: float) -> dict:
+    port = free_port()
+    env = {k: v for k, v in os.environ.items() if not k.startswith("EMOFACE_")}
+    env.update(PYTHONPATH=str(ROOT), EMOFACE_RATE_LIMIT="1000000", EMOFACE_RATE_BURST="1000000")
+    server = subprocess.Popen([sys.executable, "-m", "server.cli", "serve", "--port", str(port)], cwd=ROOT, env=env, stdout=subprocess.DEVNULL)
+    try:
+        wait_http(port)
+        asyncio.run(_http_load(port, "/synthesize?word=worried", 0.5))  # warm caches
+        synth = asyncio.run(_http_load(port, "/synthesize?word=worried", seconds))
+        trivial = asyncio.run(_http_load(port, "/healthz", seconds))
+    finally:
+        server.send_signal(signal.SIGTERM)
+        server.wait(20)
+    return {"synthesize_rps": round(synth), "healthz_rps": round(trivial), "ratio": round(synth / trivial, 3)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--subscribers", type=int, default=1000)
+    ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--ws", default="websockets-sansio,wsproto", help="uvicorn websocket implementations to run (comma-separated)")
+    ap.add_argument("--rest-seconds", type=float, default=3.0)
+    ap.add_argument("--client", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--baseline", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--port", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--path", default="/", help=argparse.SUPPRESS)
+    ap.add_argument("--fps", type=float, default=25.0, help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.client:
+        asyncio.run(client_main(args))
+        return
+    if args.baseline:
+        asyncio.run(baseline_main(args))
+        return
+    results = [run_load("baseline", args.subscribers, args.seconds)]
+    for kind in args.ws.split(","):
+        if kind == "wsproto":
+            try:
+                import wsproto  # noqa: F401
+            except ImportError:
+                print("wsproto: not installed (pip install wsproto), skipped")
+                continue
+        results.append(run_load(kind, args.subscribers, args.seconds))
+    base = results[0]
+    cols = ("server", "subscribers", "connected", "delivered", "lost", "lost_notified", "keeping_up", "p50_ms", "p99_ms", "max_ms", "server_cpu", "client_cpu", "peak_rss_mb", "rss_per_idle_sub_kb", "frames_per_s", "frames_per_cpu_s")
+    print(f"load: {args.subscribers} subscribers on one channel at 25 fps for {args.seconds:g} s (loopback, 2 cores)")
+    print("  ".join(f"{c:>12}" for c in cols))
+    for r in results:
+        print("  ".join(f"{str(r.get(c)):>12}" for c in cols))
+    for r in results[1:]:
+        ratio = r["frames_per_cpu_s"] / base["frames_per_cpu_s"] if base["frames_per_cpu_s"] and r["frames_per_cpu_s"] else float("nan")
+        per_gb = 2**30 / (r["rss_per_idle_sub_kb"] * 1024) if r["rss_per_idle_sub_kb"] > 0 else float("inf")
+        goal = r["p99_ms"] < 50 and r["keeping_up"] == r["subscribers"]
+        print(
+            f"{r['server']}: fan-out throughput {ratio:.2f} x the bare websockets broadcast (frames per server CPU-second); "
+            f"delivered {r['frames_per_s'] / max(1, base['frames_per_s']):.2f} x its frames/s; p99 {r['p99_ms']} ms; "
+            f"{r['keeping_up']}/{r['subscribers']} without loss; idle connections per GB ~{per_gb:,.0f}; goal (p99 < 50 ms, no loss): {'met' if goal else 'NOT met'}"
+        )
+    rest = run_rest(args.rest_seconds)
+    print(f"REST: /synthesize {rest['synthesize_rps']} req/s, /healthz {rest['healthz_rps']} req/s, ratio {rest['ratio']}")
+    print(json.dumps({"load": results, "rest": rest}))
+
+
+if __name__ == "__main__":
+    main()
