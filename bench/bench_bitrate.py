@@ -36,7 +36,7 @@ import numpy as np
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from protocol.codec import Decoder, Encoder, StreamConfig  # noqa: E402
+from protocol.codec import Decoder, Encoder, StreamConfig, frame_header  # noqa: E402
 from protocol.fapfile import FapFile, format_fap, read_fap  # noqa: E402
 from protocol.faps import FAPS  # noqa: E402
 from protocol.quantize import steps  # noqa: E402
@@ -181,7 +181,7 @@ def main() -> int:
             dec.receive(m)
         t_dec = time.perf_counter() - t0
         ours = sum(len(m) for m in msgs1) * 8 / n
-        body = sum(len(m) - 2 - (1 if m[0] & 0x40 else 0) for m in msgs1) * 8 / n
+        body = sum(len(m) - frame_header(m).size for m in msgs1) * 8 / n
         n_bypass = sum(1 for mdl, _ in trace if mdl is None)
         ideal = (sum(probs) + n_bypass) / n
         h = entropy_of_trace(trace) / n

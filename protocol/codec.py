@@ -41,14 +41,19 @@ from protocol.framing import read_leb128, write_leb128
 from protocol.quantize import Q_MAX, check_fap_quant, dequantize, steps
 from protocol.rangecoder import Bit, RangeDecoder, RangeEncoder
 
-#: Frame messages count seq modulo this.
-SEQ_MOD = 1 << 14
+#: Frame messages count seq modulo this (6 bits of the 1-byte header, SPEC.md §4).
+SEQ_MOD = 1 << 6
 #: Largest frame index.
 MAX_INDEX = (1 << 31) - 1
 #: Fixed-point bits of the scale of the scaled-shape prediction.
 SCALE_BITS = 12
-#: Largest |scale| the encoder uses (in 1/4096 units).
-MAX_SCALE = 1 << 20
+#: Largest |scale| a frame may code (SPEC.md §5.5).
+MAX_SCALE = 1 << 28
+#: A sent (explicit) shape: values |S| <= 2^SHAPE_BITS, scale shift SCALE_BITS + SHAPE_BITS.
+SHAPE_BITS = 15
+SHAPE_MAX = (1 << SHAPE_BITS) - 1
+#: The encoder sends a shape when the frame is this collinear with the previous one (relative, float).
+COLLINEAR_TOL = 1e-7
 #: Cross-FAP match scores saturate at this.
 SCORE_MAX = 15
 #: Exp-Golomb prefix limits (ones before the terminating zero).
@@ -65,6 +70,8 @@ COPY_PRIOR = 4
 MORE_CTX = 8
 
 HOLD, VELOCITY, SCALE = 0, 1, 2
+#: Bit 6 of a frame message's header byte: the message starts with an intra frame.
+INTRA_FLAG = 0x40
 MODE_NAMES = ("hold", "velocity", "scale")
 
 
@@ -165,6 +172,38 @@ class Resynced:
 Event = Frame | Control | Loss | Resynced
 
 
+@dataclass(frozen=True)
+class FrameHeader:
+    """The header of a frame message (SPEC.md §4): what a server needs to know without decoding the body."""
+
+    intra: bool
+    seq: int  #: modulo SEQ_MOD (64)
+    index: int | None  #: the intra frame's absolute index (None for P messages)
+    size: int  #: header bytes (the body follows)
+
+
+def is_frame_message(data: bytes) -> bool:
+    """A frame message (first byte 0x00-0x7f), as opposed to a control message (a msgpack map)."""
+    return len(data) >= 1 and data[0] < 0x80
+
+
+def is_intra_message(data: bytes) -> bool:
+    """A frame message that starts with an intra frame (a decoder can start there)."""
+    return len(data) >= 1 and data[0] < 0x80 and bool(data[0] & INTRA_FLAG)
+
+
+def frame_header(data: bytes) -> FrameHeader:
+    """Parse a frame message's header; ProtocolError if ``data`` is not a frame message."""
+    data = bytes(data)
+    if not is_frame_message(data):
+        raise ProtocolError("not a frame message: a frame message's first byte is 0x00-0x7f")
+    intra = bool(data[0] & INTRA_FLAG)
+    if intra:
+        index, size = read_leb128(data, 1)
+        return FrameHeader(True, data[0] & (SEQ_MOD - 1), index, size)
+    return FrameHeader(False, data[0] & (SEQ_MOD - 1), None, 1)
+
+
 # ---------------------------------------------------------------- shared state
 
 
@@ -192,6 +231,10 @@ class _Models:
         self.scale_sign = Bit("scale.sign")
         self.scale_mag = [Bit(f"scale.mag[{i}]") for i in range(SCALE_PREFIX_MAX)]
         self.all_zero = [Bit(f"all_zero[{m}]") for m in range(3)]
+        self.shape_new = Bit("shape.new")
+        self.shape_same = Bit("shape.same")
+        self.shape_nz = Bit("shape.nz")
+        self.shape_sign = Bit("shape.sign")
         self.zero = [[Bit(f"zero[{p}][{c}]") for c in range(4)] for p in range(n)]
         self.sign = [[Bit(f"sign[{p}][{c}]") for c in range(3)] for p in range(n)]
         self.mag = [[Bit(f"mag[{p}][{i}]") for i in range(MAG_PREFIX_MAX)] for p in range(n)]
@@ -218,6 +261,8 @@ class _State:
         self.prev_e = [0] * n
         self.shape = [0] * n
         self.shape_norm = 0
+        self.shape_shift = SCALE_BITS  # SCALE_BITS for the implicit shape, SCALE_BITS + SHAPE_BITS for a sent one
+        self.shape_sent = False  # a shape was sent since the intra frame: the largest frame no longer replaces it
         self.last_mode = HOLD
         self.index = -1
 
@@ -269,41 +314,49 @@ class _State:
         eq = (qv[:, None] == qv[None, :]) & (qv[:, None] != 0) & m[:, None] & m[None, :]
         self.sxy = eq.astype(np.int64) * COPY_PRIOR
 
-    # -- scaled-shape prediction
-    def gain(self, x: list[int]) -> int:
-        """floor((4096 * sum x_p S_p + floor(N/2)) / N), N = sum S_p^2 (0 if N = 0). Exact integers."""
+    # -- scaled-shape prediction (shape S with its shift sh: base = round(a * S / 2^sh))
+    def gain(self, x: list[int], shape: list[int] | None = None, shift: int | None = None) -> int:
+        """floor((2^sh * sum x_p S_p + floor(N/2)) / N), N = sum S_p^2 (0 if N = 0). Exact integers."""
+        shape = self.shape if shape is None else shape
+        shift = self.shape_shift if shift is None else shift
         num = 0
         den = 0
-        for xs, s in zip(x, self.shape):
+        for xs, s in zip(x, shape):
             if s:
                 num += xs * s
                 den += s * s
         if den == 0:
             return 0
-        return ((num << SCALE_BITS) + den // 2) // den
+        return ((num << shift) + den // 2) // den
 
-    def predicted_scale(self) -> int:
+    def predicted_scale(self, shape: list[int] | None = None, shift: int | None = None) -> int:
         """Quadratic extrapolation of the gains of the last three frames: 3 g1 - 3 g2 + g3."""
-        return 3 * self.gain(self.held) - 3 * self.gain(self.prev) + self.gain(self.prev2)
+        return 3 * self.gain(self.held, shape, shift) - 3 * self.gain(self.prev, shape, shift) + self.gain(self.prev2, shape, shift)
 
-    def scale_unit(self) -> int:
-        """Resolution of the coded scale: max(1, floor(4096 / (2 max|S|))): finer would code bits no FAP can see."""
-        m = max((abs(v) for v in self.shape), default=0)
-        return max(1, (1 << SCALE_BITS) // (2 * m)) if m else 1
+    def scale_unit(self, shape: list[int] | None = None, shift: int | None = None) -> int:
+        """Resolution of the coded scale: max(1, floor(2^sh / (2 max|S|))): finer would code bits no FAP can see."""
+        shape = self.shape if shape is None else shape
+        shift = self.shape_shift if shift is None else shift
+        m = max((abs(v) for v in shape), default=0)
+        return max(1, (1 << shift) // (2 * m)) if m else 1
 
-    def base(self, mode: int, scale: int) -> list[int]:
+    def base(self, mode: int, scale: int, shape: list[int] | None = None, shift: int | None = None) -> list[int]:
         if mode == HOLD:
             return list(self.held)
         if mode == VELOCITY:
             return [max(-Q_MAX, min(Q_MAX, 2 * h - p)) for h, p in zip(self.held, self.prev)]
-        half = 1 << (SCALE_BITS - 1)
-        return [(scale * s + half) >> SCALE_BITS for s in self.shape]
+        shape = self.shape if shape is None else shape
+        shift = self.shape_shift if shift is None else shift
+        half = 1 << (shift - 1)
+        return [(scale * s + half) >> shift for s in shape]
 
     def commit(self, q: list[int]) -> None:
-        """The frame's reconstruction becomes held; the shape follows the largest frame (L1 norm)."""
+        """The frame's reconstruction becomes held; the implicit shape follows the largest frame (L1 norm)."""
         self.prev2 = self.prev
         self.prev = self.held
         self.held = list(q)
+        if self.shape_sent:
+            return
         norm = sum(abs(v) for v in self.held)
         if norm > self.shape_norm:
             self.shape = list(self.held)
@@ -399,6 +452,7 @@ class _Target:
     step: int = 1
     mode: int = HOLD
     scale: int = 0
+    shape: list[int] | None = None  # a shape to send (SCALE only)
 
 
 def _intra_syntax(io, st: _State, tgt: _Target | None) -> list[int]:
@@ -454,16 +508,21 @@ def _p_syntax(io, st: _State, tgt: _Target | None) -> tuple[list[int], int, int]
     else:
         mode = HOLD
     scale = 0
+    shape = None
+    shift = st.shape_shift
     if mode == SCALE:
-        a_pred = st.predicted_scale()
-        unit = st.scale_unit()
+        if io.bit(md.shape_new, None if not enc else int(tgt.shape is not None)):
+            shape = _shape_syntax(io, st, mask, None if not enc else tgt.shape)
+            shift = SCALE_BITS + SHAPE_BITS
+        a_pred = st.predicted_scale(shape, shift)
+        unit = st.scale_unit(shape, shift)
         if enc and (tgt.scale - a_pred) % unit:
             raise ProtocolError("scale not on the coded grid")  # the encoder only proposes grid points
         da = _signed(io, md.scale_zero, md.scale_sign, md.scale_mag, None if not enc else (tgt.scale - a_pred) // unit, "scale correction")
         scale = a_pred + da * unit
         if abs(scale) > MAX_SCALE:
             raise ProtocolError(f"damaged frame message: scale {scale} beyond {MAX_SCALE}")
-    base = st.base(mode, scale)
+    base = st.base(mode, scale, shape, shift)
     # residuals, with the cross-FAP references computed on the new mask
     saved_mask = st.mask
     st.mask = mask
@@ -496,10 +555,37 @@ def _p_syntax(io, st: _State, tgt: _Target | None) -> tuple[list[int], int, int]
             raise ProtocolError(f"damaged frame message: F{st.faps[p]} decodes to {v} steps, beyond {Q_MAX}")
         q[p] = v
         nz[p] = int(d != 0)
-    return q, step, mode, e, mask, nz
+    return q, step, mode, e, mask, nz, shape
 
 
-def _apply_p(st: _State, q, step, mode, e, mask, nz) -> None:
+def _shape_syntax(io, st: _State, mask: list[bool], shape: list[int] | None) -> list[int]:
+    """A sent shape (SPEC.md §5.5): per masked position, "same as the previous masked value", or zero, or sign + 15 bits."""
+    md = st.models
+    enc = shape is not None
+    out = [0] * st.n
+    last = 0
+    for p in range(st.n):
+        if not mask[p]:
+            continue
+        v = shape[p] if enc else None
+        if last != 0 and io.bit(md.shape_same, None if not enc else int(v == last)):
+            out[p] = last
+            continue
+        if not io.bit(md.shape_nz, None if not enc else int(v != 0)):
+            out[p] = last = 0
+            continue
+        neg = io.bit(md.shape_sign, None if not enc else int(v < 0))
+        m = io.bypass(None if not enc else abs(v) - 1, SHAPE_BITS) + 1
+        out[p] = last = -m if neg else m
+    return out
+
+
+def _apply_p(st: _State, q, step, mode, e, mask, nz, shape=None) -> None:
+    if shape is not None:
+        st.shape = list(shape)
+        st.shape_norm = sum(abs(v) for v in shape)
+        st.shape_shift = SCALE_BITS + SHAPE_BITS
+        st.shape_sent = True
     st.mask = mask
     for p in range(st.n):
         if mask[p]:
@@ -517,6 +603,8 @@ def _apply_intra(st: _State, q: list[int], index: int) -> None:
     st.held = list(q)
     st.shape = list(q)
     st.shape_norm = sum(abs(v) for v in q)
+    st.shape_shift = SCALE_BITS
+    st.shape_sent = False
     st.index = index
 
 
@@ -578,6 +666,8 @@ class Encoder:
         self._force_intra = True
         self._trace = trace
         self._last_index: int | None = None
+        self._steps = steps(cfg.fap_quant)[self._pos]
+        self._prev_x = np.zeros(len(self._pos))
         self.frames = 0
         self.bytes_out = 0
         self.messages = 0
@@ -640,6 +730,7 @@ class Encoder:
             raise ProtocolError(f"frame index {index} does not follow {self._last_index}: indices must increase")
         q = [int(x) for x in qfull[self._pos]]
         m = [bool(x) for x in mfull[self._pos]]
+        x = np.where(mfull, np.asarray(values, dtype=np.float64), 0.0)[self._pos] / self._steps
         out: list[bytes] = []
         intra = self._force_intra or self._frames_since_intra >= cfg.intra_interval
         if intra:
@@ -659,7 +750,7 @@ class Encoder:
                 self._start_message(intra=False, index=index)
             else:
                 self._rc.encode(1, self._st.models.more[min(self._in_msg, MORE_CTX - 1)])
-            tgt = self._choose(q, m, index - self._st.index)
+            tgt = self._choose(q, m, index - self._st.index, self._shape_to_send(x, m))
             io = _EncIO(self._rc)
             res = _p_syntax(io, self._st, tgt)
             if any(res[0][p] != q[p] for p in range(len(q)) if m[p]):  # pragma: no cover - by construction
@@ -668,6 +759,7 @@ class Encoder:
             self._frames_since_intra += 1
             self.mode_counts[MODE_NAMES[tgt.mode]] += 1
         self._in_msg += 1
+        self._prev_x = x
         self._last_index = index
         self.frames += 1
         if self._in_msg >= cfg.frames_per_message:
@@ -694,14 +786,15 @@ class Encoder:
     # -- internals
     def _start_message(self, intra: bool, index: int) -> None:
         self._rc = RangeEncoder(self._trace)
-        head = (0x4000 if intra else 0) | self._seq
-        self._msg_header = head.to_bytes(2, "big") + (write_leb128(index) if intra else b"")
+        head = (INTRA_FLAG if intra else 0) | self._seq
+        self._msg_header = bytes([head]) + (write_leb128(index) if intra else b"")
         self._in_msg = 0
 
     def _close(self) -> list[bytes]:
         if self._rc is None:
             return []
-        self._rc.encode(0, self._st.models.more[min(self._in_msg, MORE_CTX - 1)])
+        if self._in_msg < self.config.frames_per_message:  # a full message ends without the flag
+            self._rc.encode(0, self._st.models.more[min(self._in_msg, MORE_CTX - 1)])
         data = self._msg_header + self._rc.finish()
         self._rc = None
         self._in_msg = 0
@@ -711,13 +804,33 @@ class Encoder:
         self.bytes_out += len(data)
         return [data]
 
-    def _choose(self, q: list[int], m: list[bool], step: int) -> _Target:
-        """Pick the mode (and scale) with the fewest estimated bits."""
+    def _shape_to_send(self, x: np.ndarray, m: list[bool]) -> list[int] | None:
+        """A shape worth sending: the frame moves along the previous frame's direction (float input, one envelope
+        times one shape, as synthesised expressions are) and the decoders' shape is not that direction yet."""
+        xp = self._prev_x
+        mx = float(np.abs(x).max()) if len(x) else 0.0
+        if mx == 0.0:
+            return None
+        if np.abs(xp).max() > 0:
+            c = float(x @ xp) / float(xp @ xp)
+            if abs(c - 1.0) < 1e-9 or np.abs(x - c * xp).max() > COLLINEAR_TOL * mx:
+                return None  # not moving (hold is cheaper), or not one shape under one envelope
+        # else: the face leaves neutral: an expression starts, its first frame gives its direction
+        shape = [int(v) for v in np.round(x * (SHAPE_MAX / mx))]
+        shape = [v if mk else 0 for v, mk in zip(shape, m)]
+        st = self._st
+        if st.shape_sent and shape == st.shape:
+            return None
+        return shape
+
+    def _choose(self, q: list[int], m: list[bool], step: int, new_shape: list[int] | None = None) -> _Target:
+        """Pick the mode (and scale) with the fewest estimated bits; with ``new_shape``, send it."""
         st = self._st
         best: _Target | None = None
         best_bits = float("inf")
-        for mode, scale in self._candidates(q, m):
-            tgt = _Target(q=q, mask=m, step=step, mode=mode, scale=scale)
+        cands = self._candidates(q, m) if new_shape is None else [(SCALE, a) for a in self._scales(q, m, new_shape, SCALE_BITS + SHAPE_BITS)]
+        for mode, scale in cands:
+            tgt = _Target(q=q, mask=m, step=step, mode=mode, scale=scale, shape=new_shape if mode == SCALE else None)
             cio = _CostIO()
             try:
                 _p_syntax(cio, st, tgt)
@@ -725,8 +838,10 @@ class Encoder:
                 continue
             if cio.bits < best_bits:
                 best, best_bits = tgt, cio.bits
-        if best is None:  # pragma: no cover - hold can always code any frame
-            raise AssertionError("no prediction mode can code the frame")
+        if best is None:
+            if new_shape is not None:  # pragma: no cover - a sent shape always has a codable scale
+                return self._choose(q, m, step)
+            raise AssertionError("no prediction mode can code the frame")  # pragma: no cover - hold codes any frame
         return best
 
     def _candidates(self, q: list[int], m: list[bool]):
@@ -735,19 +850,26 @@ class Encoder:
         yield VELOCITY, 0
         if st.shape_norm == 0:
             return
-        a_pred = st.predicted_scale()
-        unit = st.scale_unit()
+        for a in self._scales(q, m, st.shape, st.shape_shift):
+            yield SCALE, a
+
+    def _scales(self, q: list[int], m: list[bool], shape: list[int], shift: int) -> list[int]:
+        """Scales worth trying with this shape: the prediction, the grid point nearest it that reproduces every
+        FAP, and the least-squares scale on the grid."""
+        st = self._st
+        a_pred = st.predicted_scale(shape, shift)
+        unit = st.scale_unit(shape, shift)
         lo, hi = -MAX_SCALE, MAX_SCALE
-        half = 1 << (SCALE_BITS - 1)
-        one = 1 << SCALE_BITS
+        half = 1 << (shift - 1)
+        one = 1 << shift
         num = den = 0
         for p in range(st.n):
-            s = st.shape[p]
+            s = shape[p]
             if not m[p] or s == 0:
                 continue
             num += q[p] * s
             den += s * s
-            # (a*s + half) >> 12 == q  <=>  q*4096 - half <= a*s < (q+1)*4096 - half
+            # (a*s + half) >> sh == q  <=>  q*4096 - half <= a*s < (q+1)*4096 - half
             a_lo, a_hi = q[p] * one - half, (q[p] + 1) * one - half  # a*s in [a_lo, a_hi)
             if s > 0:
                 lo = max(lo, -(-a_lo // s))
@@ -763,11 +885,9 @@ class Encoder:
             if k_lo <= k_hi:
                 cands.add(a_pred + unit * min(max(0, k_lo), k_hi))
         if den:
-            ls = ((num << SCALE_BITS) + den // 2) // den
+            ls = ((num << shift) + den // 2) // den
             cands.add(a_pred + unit * ((ls - a_pred + unit // 2) // unit))
-        for a in sorted(cands):
-            if abs(a) <= MAX_SCALE:
-                yield SCALE, a
+        return [a for a in sorted(cands) if abs(a) <= MAX_SCALE]
 
 
 # ---------------------------------------------------------------- decoder
@@ -812,10 +932,8 @@ class Decoder:
             )
         if self.config is None:
             raise ProtocolError("frame message before the hello: a stream starts with a hello control message")
-        if len(data) < 2:
-            raise ProtocolError("frame message of 1 byte: the header is 2 bytes")
-        head = int.from_bytes(data[:2], "big")
-        intra = bool(head & 0x4000)
+        head = data[0]
+        intra = bool(head & INTRA_FLAG)
         seq = head & (SEQ_MOD - 1)
         events: list[Event] = []
         if self._expected_seq is not None and seq != self._expected_seq:
@@ -860,9 +978,9 @@ class Decoder:
     def _decode(self, data: bytes, intra: bool) -> list[Frame]:
         cfg = self.config
         st = self._st
-        pos = 2
+        pos = 1
         if intra:
-            index, pos = read_leb128(data, 2)
+            index, pos = read_leb128(data, 1)
             if index > MAX_INDEX:
                 raise ProtocolError(f"intra frame index {index} beyond {MAX_INDEX}")
             if self._last_index is not None and index <= self._last_index:
@@ -887,13 +1005,10 @@ class Decoder:
                     raise ProtocolError(f"damaged frame message: frame index {work.index} beyond {MAX_INDEX}")
                 raw.append((work.index, list(work.held), list(work.mask), False, MODE_NAMES[res[2]]))
             k += 1
-            more = io.bit(work.models.more[min(k, MORE_CTX - 1)])
-            if not more:
+            if k >= cfg.frames_per_message:  # a full message: no flag
                 break
-            if k >= cfg.frames_per_message:
-                raise ProtocolError(
-                    f"damaged frame message: more than frames_per_message = {cfg.frames_per_message} frames"
-                )
+            if not io.bit(work.models.more[min(k, MORE_CTX - 1)]):
+                break
         rc.finish(pos)
         self._st = work
         out = []

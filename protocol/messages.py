@@ -26,10 +26,12 @@ import msgpack
 
 from protocol.errors import ProtocolError
 
-#: The version of the frame format and control messages this package writes.
-PROTOCOL_VERSION = 1
+#: The version of the frame format and control messages this package writes. Version 2 (SPEC.md): 1-byte
+#: frame headers, the likelier outcome at the bottom of the range coder, sent shapes; version 1 streams
+#: (2-byte headers) are not read: their hello is refused with a message naming the versions read.
+PROTOCOL_VERSION = 2
 #: Versions this package reads.
-SUPPORTED_VERSIONS = (1,)
+SUPPORTED_VERSIONS = (2,)
 #: Low-level FAPs (3..68), the ones the frame codec carries.
 LOW_LEVEL_FAPS = tuple(range(3, 69))
 #: Largest control message accepted by :func:`decode_message` (bytes).

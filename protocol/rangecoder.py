@@ -9,10 +9,14 @@ byte-wise renormalisation), with:
   the first ``RATE_LIMIT`` bits and an exponential forgetting window after that, so a
   model learns fast after a reset (models reset at every intra frame) and keeps
   following a face that changes what it does;
+- **the likelier outcome at the bottom**: each decision's more probable value
+  (MPS: 1 when ``p >= 1/2``, else 0) takes the lower sub-interval, so a run of
+  MPS decisions leaves ``low`` at 0 (protocol version 2);
 - **bypass bits** (probability 1/2, no model) for the low bits of large numbers;
 - **minimal termination**: a message ends with the fewest bytes that pin the
   final interval, the decoder reading ``0x00`` past the end; trailing zero bytes are
-  never written. A fully predicted frame can cost zero body bytes.
+  never written. With the MPS at the bottom, a body whose every decision is its
+  model's likelier outcome is *empty* (a fully predicted frame costs zero body bytes).
 - **exact re-termination check**: :meth:`RangeDecoder.finish` recomputes the
   termination the encoder must have produced and rejects any message whose
   bytes differ (extra, missing or damaged bytes), so damage is detected rather
@@ -88,10 +92,12 @@ class RangeEncoder:
         self.ideal_bits = 0.0
 
     def encode(self, bit: int, model: Bit) -> None:
-        bound = (self.range >> PROB_BITS) * model.p
+        p = model.p
+        mps = 1 if p >= PROB_INIT else 0
+        bound = (self.range >> PROB_BITS) * (p if mps else PROB_ONE - p)
         if self.trace is not None:
             self.trace.append((model, 1 if bit else 0))
-        if bit:
+        if (1 if bit else 0) == mps:
             self.range = bound
         else:
             self.low += bound
@@ -157,15 +163,17 @@ class RangeDecoder:
         return self.data[p] if p < len(self.data) else 0
 
     def decode(self, model: Bit) -> int:
-        bound = (self.range >> PROB_BITS) * model.p
+        p = model.p
+        mps = 1 if p >= PROB_INIT else 0
+        bound = (self.range >> PROB_BITS) * (p if mps else PROB_ONE - p)
         if self.code < bound:
             self.range = bound
-            bit = 1
+            bit = mps
         else:
             self.code -= bound
             self.low += bound
             self.range -= bound
-            bit = 0
+            bit = 1 - mps
         model.update(bit)
         while self.range < TOP:
             self.range <<= 8

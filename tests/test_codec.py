@@ -13,6 +13,9 @@ from protocol.codec import (
     StreamConfig,
     decode_stream,
     encode_fapfile,
+    frame_header,
+    is_frame_message,
+    is_intra_message,
 )
 from protocol.errors import ProtocolError
 from protocol.fapfile import read_fap
@@ -111,8 +114,9 @@ def test_intra_starts_a_new_message_and_request_intra():
     msgs += enc.encode(np.zeros(68))  # closes the pending message, starts an intra one
     assert len(msgs) == 1
     msgs += enc.flush()
-    heads = [int.from_bytes(m[:2], "big") for m in msgs]
-    assert [bool(h & 0x4000) for h in heads] == [True, True] and [h & 0x3FFF for h in heads] == [0, 1]
+    heads = [frame_header(m) for m in msgs]
+    assert [h.intra for h in heads] == [True, True] and [h.seq for h in heads] == [0, 1] and [h.index for h in heads] == [0, 3]
+    assert [m[0] for m in msgs] == [0x40, 0x41] and heads[0].size == 2
 
 
 def test_join_mid_stream_with_join_state_matches_the_others():
@@ -199,10 +203,9 @@ def test_control_messages_pass_through_and_hello_resets():
     [
         (b"", "empty message"),
         (b"\xc1\x00", "unknown message kind"),
-        (b"\x40", "header is 2 bytes"),
-        (b"\x40\x00", "LEB128"),
-        (b"\x40\x00\xff\xff\xff\xff\xff\xff", "longer than"),
-        (b"\x40\x00\x00\xff\xff\xff\xff\xff\xff\xff\xff", "damaged"),
+        (b"\x40", "LEB128"),
+        (b"\x40\xff\xff\xff\xff\xff\xff", "longer than"),
+        (b"\x40\x00\xff\xff\xff\xff\xff\xff\xff\xff", "damaged"),
     ],
 )
 def test_malformed_frame_messages(data, match):
@@ -219,9 +222,10 @@ def test_frame_before_hello_and_unsupported_version():
         Decoder().receive(m)
     import msgpack
 
-    h = Hello().to_dict() | {"version": 2}
-    with pytest.raises(ProtocolError, match="version 2"):
-        Decoder().receive(msgpack.packb(h))
+    for old in (1, 3):  # version 1 (2-byte headers) and unknown future versions are refused, never misread
+        h = Hello().to_dict() | {"version": old}
+        with pytest.raises(ProtocolError, match=f"version {old}.*reads version"):
+            Decoder().receive(msgpack.packb(h))
 
 
 def test_encoder_rejects_bad_frames_without_changing_state():
@@ -289,3 +293,63 @@ def test_synthesised_expression_uses_the_scaled_shape():
     assert enc.stats["modes"]["scale"] >= 8
     frames = frames_of(run(Decoder(), msgs))
     assert max(np.abs(f.values - shape * e).max() / 1 for f, e in zip(frames, env)) <= 2  # half of step 4
+
+
+def synthesised(n_on=13, n_apex=25):
+    shape = np.zeros(68)
+    shape[[2, 4, 18, 19, 30, 31]] = [480, -600, 200, 200, 100, 100]
+    env = [3 * u * u - 2 * u ** 3 for u in np.linspace(0, 1, n_on)]
+    env = env + [1.0] * n_apex + env[::-1]
+    return shape, env, (3, 5, 19, 20, 31, 32)
+
+
+def test_an_expression_sends_its_shape_once_and_still_frames_cost_one_byte():
+    shape, env, faps = synthesised()
+    enc = Encoder(StreamConfig(faps=faps))
+    trace = []
+    enc._trace = trace
+    msgs = [enc.hello()]
+    sizes = []
+    for e in env:
+        out = enc.encode(shape * e)
+        sizes.append(len(out[0]))
+        msgs += out
+    names = [m.name for m, _ in trace if m is not None]
+    assert names.count("shape.new") >= 1 and sum(1 for m, b in trace if m is not None and m.name == "shape.new" and b) == 1
+    assert enc.stats["modes"]["scale"] >= 20
+    # the apex holds: every decision is its model's likelier outcome, the body is empty, the message is its header
+    assert sizes[20:35] == [1] * 15
+    frames = frames_of(run(Decoder(), msgs))
+    for f, e in zip(frames, env):
+        assert np.all(np.abs(f.values - shape * e)[[j - 1 for j in faps]] <= steps(1)[[j - 1 for j in faps]] / 2)
+
+
+def test_joining_after_a_sent_shape_decodes_the_same_frames():
+    shape, env, faps = synthesised(n_on=20, n_apex=5)
+    enc = Encoder(StreamConfig(faps=faps, intra_interval=8))
+    early = Decoder()
+    early.receive(enc.hello())
+    got_early, got_late, late = {}, {}, None
+    for i, e in enumerate(env):
+        out = enc.encode(shape * e)
+        for f in frames_of(run(early, out)):
+            got_early[f.index] = f.values
+        if i == 13:
+            late = Decoder()
+            for f in frames_of(run(late, enc.join_state())):
+                got_late[f.index] = f.values
+        elif late is not None:
+            for f in frames_of(run(late, out)):
+                got_late[f.index] = f.values
+    assert min(got_late) == 8 and all(np.array_equal(v, got_early[k]) for k, v in got_late.items())
+
+
+def test_seq_wraps_at_64_and_a_loss_across_the_wrap_is_reported():
+    enc = Encoder(StreamConfig(faps=(3,), intra_interval=1000))
+    msgs = [enc.hello()] + [m for i in range(70) for m in enc.encode(np.full(68, 4.0 * (i % 5)))]
+    assert [frame_header(m).seq for m in msgs[1:]] == [i % 64 for i in range(70)]
+    assert all(is_frame_message(m) for m in msgs[1:]) and [is_intra_message(m) for m in msgs[1:3]] == [True, False]
+    evs = run(Decoder(), msgs[:63] + msgs[66:])  # seq 62, 63, 0 lost
+    assert [e for e in evs if isinstance(e, Loss)] == [Loss(expected_seq=62, got_seq=1, messages_lost=3)]
+    with pytest.raises(ProtocolError, match="not a frame message"):
+        frame_header(enc.hello())

@@ -22,7 +22,7 @@ from protocol.messages import (
 
 EXAMPLES = [
     Hello(fps=25.0, fap_quant=2, faps=(3, 19, 20), intra_interval=50, frames_per_message=5, channel="lobby"),
-    Subscribe(channel="lobby", versions=(1,)),
+    Subscribe(channel="lobby", versions=(2,)),
     Unsubscribe(channel="lobby"),
     Play(word="worried", intensity=0.8, onset=0.4, apex=1.0, offset=0.6, profile=2),
     Error(code="unknown-word", message="no word 'worriedd'; did you mean 'worried'?"),
@@ -45,9 +45,9 @@ def test_every_type_has_an_example():
 
 
 def test_subscribe_version_negotiation():
-    assert Subscribe(channel="x", versions=(0, 1, 7)).chosen_version() == 1
+    assert Subscribe(channel="x", versions=(0, 1, 2, 7)).chosen_version() == 2
     with pytest.raises(ProtocolError, match="no common protocol version"):
-        Subscribe(channel="x", versions=(2,)).chosen_version()
+        Subscribe(channel="x", versions=(1,)).chosen_version()  # version 1 (2-byte headers) is no longer written
 
 
 def test_unknown_extra_fields_are_ignored():
@@ -62,11 +62,12 @@ def test_unknown_extra_fields_are_ignored():
         ({"x": 1}, "no 'type'"),
         ({"type": 3}, "'type' must be a string"),
         ({"type": "dance"}, "unknown control message type 'dance'"),
-        ({"type": "hello", "version": 2, "fps": 25, "fap_quant": 1, "faps": [3], "intra_interval": 5}, "version 2"),
-        ({"type": "hello", "version": 1, "fps": 25, "fap_quant": 1, "faps": [3]}, "intra_interval"),
-        ({"type": "hello", "version": 1, "fps": 25, "fap_quant": 99, "faps": [3], "intra_interval": 5}, "fap_quant"),
-        ({"type": "hello", "version": 1, "fps": 25, "fap_quant": 1, "faps": [2], "intra_interval": 5}, "faps"),
-        ({"type": "hello", "version": 1, "fps": "fast", "fap_quant": 1, "faps": [3], "intra_interval": 5}, "fps must be a number"),
+        ({"type": "hello", "version": 1, "fps": 25, "fap_quant": 1, "faps": [3], "intra_interval": 5}, "version 1; this decoder reads version"),
+        ({"type": "hello", "version": 3, "fps": 25, "fap_quant": 1, "faps": [3], "intra_interval": 5}, "version 3"),
+        ({"type": "hello", "version": 2, "fps": 25, "fap_quant": 1, "faps": [3]}, "intra_interval"),
+        ({"type": "hello", "version": 2, "fps": 25, "fap_quant": 99, "faps": [3], "intra_interval": 5}, "fap_quant"),
+        ({"type": "hello", "version": 2, "fps": 25, "fap_quant": 1, "faps": [2], "intra_interval": 5}, "faps"),
+        ({"type": "hello", "version": 2, "fps": "fast", "fap_quant": 1, "faps": [3], "intra_interval": 5}, "fps must be a number"),
         ({"type": "play"}, "needs a 'word'"),
         ({"type": "play", "word": ""}, "empty"),
         ({"type": "play", "word": "sad", "intensity": -1}, "out of range"),
