@@ -17,6 +17,7 @@ import json
 import pathlib
 import shutil
 import subprocess
+from unittest import mock
 
 import msgpack
 import numpy as np
@@ -190,7 +191,7 @@ def test_quant_steps_match_the_fap_table():
 
 def test_random_streams_decode_identically():
     # seed 39 is left out: the Python encoder cannot code one of its frames (a cross-FAP prediction leaves a
-    # residual over 2^20; reported to the protocol engineer), so there are no bytes to compare
+    # residual over 2^20: AssertionError "no prediction mode can code the frame"; reported), so no bytes to compare
     streams = {f"random-{seed}": random_stream(seed) for seed in range(39)}
     counts = check_streams(streams)
     assert counts["frames"] > 2000
@@ -204,9 +205,22 @@ def test_real_fap_files_decode_identically(fap_dir):
 
 
 def test_synthesised_animations_decode_identically():
-    counts = check_streams(synthesised_streams())
+    import protocol.codec as codec
+
+    calls = []
+    real = codec._shape_syntax
+
+    def spy(io, st, mask, shape):
+        out = real(io, st, mask, shape)
+        calls.append(shape is None)  # True = decoding a sent shape
+        return out
+
+    streams = synthesised_streams()
+    with mock.patch.object(codec, "_shape_syntax", spy):
+        counts = check_streams(streams)
     assert {"intra", "scale"} <= counts["modes"]
     assert counts["errors"] == 0
+    assert any(calls), "no stream sent a shape: the sent-shape syntax went untested"
 
 
 def test_lost_messages_give_the_same_loss_and_resync():

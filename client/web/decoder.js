@@ -236,8 +236,8 @@ export function encodeMsgpack(value) {
 
 // ------------------------------------------------------------------ control messages (SPEC.md §3)
 
-export const PROTOCOL_VERSION = 1;
-export const SUPPORTED_VERSIONS = [1];
+export const PROTOCOL_VERSION = 2;
+export const SUPPORTED_VERSIONS = [2];
 export const MAX_CONTROL_BYTES = 1 << 16;
 
 function typeName(v) {
@@ -526,18 +526,20 @@ class RangeDecoder {
     const P = this.p;
     let p = P[m];
     const n = this.n[m];
-    const bound = (this.range >>> 16) * p;
+    // protocol v2: the likelier outcome (MPS: 1 when p >= 1/2) takes the lower sub-interval
+    const mps = p >= PROB_INIT ? 1 : 0;
+    const bound = (this.range >>> 16) * (mps ? p : PROB_ONE - p);
     let bit;
     if (this.code < bound) {
       this.range = bound;
-      bit = 1;
-      p += ((PROB_ONE - p) * RATE[n]) >>> 16;
+      bit = mps;
     } else {
       this.code -= bound;
       this.range -= bound;
-      bit = 0;
-      p -= (p * RATE[n]) >>> 16;
+      bit = 1 - mps;
     }
+    if (bit) p += ((PROB_ONE - p) * RATE[n]) >>> 16;
+    else p -= (p * RATE[n]) >>> 16;
     P[m] = p < PROB_MIN ? PROB_MIN : p > PROB_ONE - PROB_MIN ? PROB_ONE - PROB_MIN : p;
     if (n < RATE_LIMIT) this.n[m] = n + 1;
     this.renorm();
@@ -605,12 +607,13 @@ class RangeDecoder {
 
 // ------------------------------------------------------------------ the frame codec's shared state (protocol/codec.py)
 
-export const SEQ_MOD = 1 << 14;
+export const SEQ_MOD = 1 << 6; // 6 bits of the 1-byte header (protocol v2)
+export const INTRA_FLAG = 0x40;
 export const MAX_INDEX = 2 ** 31 - 1;
 const SCALE_BITS = 12;
-const SCALE_ONE = 1 << SCALE_BITS;
-const SCALE_HALF = 1 << (SCALE_BITS - 1);
-const MAX_SCALE = 1 << 20;
+const MAX_SCALE = 2 ** 28;
+const SHAPE_BITS = 13; // protocol/codec.py SHAPE_BITS
+const SENT_SHIFT = SCALE_BITS + SHAPE_BITS; // scale shift of a sent shape
 const MAG_PREFIX_MAX = 20;
 const IDX_PREFIX_MAX = 26;
 const SCALE_PREFIX_MAX = 22;
@@ -643,6 +646,10 @@ class Models {
     this.scaleSign = take(1);
     this.scaleMag = take(SCALE_PREFIX_MAX);
     this.allZero = take(3);
+    this.shapeNew = take(1);
+    this.shapeSame = take(1);
+    this.shapeNz = take(1);
+    this.shapeSign = take(1);
     this.zero = take(4 * n); // zero[p][c] = zero + 4p + c
     this.sign = take(3 * n);
     this.mag = take(MAG_PREFIX_MAX * n);
@@ -674,6 +681,8 @@ class State {
     this.sxy = new Float64Array(n * n);
     this.shape = new Array(n).fill(0);
     this.shapeNorm = 0;
+    this.shapeShift = SCALE_BITS; // SCALE_BITS for the implicit shape (the largest frame), SENT_SHIFT for a sent one
+    this.shapeSent = false; // a shape was sent since the intra frame: the largest frame no longer replaces it
     this.lastMode = HOLD;
     this.index = -1;
   }
@@ -720,35 +729,43 @@ class State {
     }
     this.sxy = S;
   }
-  gain(x) {
+  /** floor((2^shift * SUM x*S + floor(N/2)) / N), N = SUM S^2; BigInt when 2^shift * SUM passes 2^53. */
+  gain(x, shape, shift) {
     let num = 0, den = 0;
-    const s = this.shape;
     for (let p = 0; p < this.n; p++) {
-      if (s[p]) {
-        num += x[p] * s[p];
-        den += s[p] * s[p];
+      if (shape[p]) {
+        num += x[p] * shape[p];
+        den += shape[p] * shape[p];
       }
     }
     if (den === 0) return 0;
-    return fdiv(num * SCALE_ONE + Math.floor(den / 2), den);
+    const scaled = num * 2 ** shift;
+    if (Math.abs(scaled) + den < 2 ** 53) return fdiv(scaled + Math.floor(den / 2), den);
+    const B = (BigInt(num) << BigInt(shift)) + BigInt(Math.floor(den / 2));
+    const D = BigInt(den);
+    let q = B / D; // truncates toward zero: make it floor
+    if (B % D !== 0n && (B < 0n) !== (D < 0n)) q -= 1n;
+    return Number(q);
   }
-  predictedScale() {
-    return 3 * this.gain(this.held) - 3 * this.gain(this.prev) + this.gain(this.prev2);
+  predictedScale(shape, shift) {
+    return 3 * this.gain(this.held, shape, shift) - 3 * this.gain(this.prev, shape, shift) + this.gain(this.prev2, shape, shift);
   }
-  scaleUnit() {
+  scaleUnit(shape, shift) {
     let m = 0;
-    for (const v of this.shape) m = Math.max(m, Math.abs(v));
-    return m ? Math.max(1, Math.floor(SCALE_ONE / (2 * m))) : 1;
+    for (const v of shape) m = Math.max(m, Math.abs(v));
+    return m ? Math.max(1, Math.floor(2 ** shift / (2 * m))) : 1;
   }
-  base(mode, scale) {
+  base(mode, scale, shape, shift) {
     if (mode === HOLD) return this.held.slice();
     if (mode === VELOCITY) return this.held.map((h, p) => Math.max(-Q_MAX, Math.min(Q_MAX, 2 * h - this.prev[p])));
-    return this.shape.map((s) => Math.floor((scale * s + SCALE_HALF) / SCALE_ONE));
+    const one = 2 ** shift, half = 2 ** (shift - 1);
+    return shape.map((s) => Math.floor((scale * s + half) / one));
   }
   commit(q) {
     this.prev2 = this.prev;
     this.prev = this.held;
     this.held = q.slice();
+    if (this.shapeSent) return;
     let norm = 0;
     for (const v of this.held) norm += Math.abs(v);
     if (norm > this.shapeNorm) {
@@ -805,6 +822,8 @@ function applyIntra(st, q, index) {
   st.held = q.slice();
   st.shape = q.slice();
   st.shapeNorm = q.reduce((a, v) => a + Math.abs(v), 0);
+  st.shapeShift = SCALE_BITS;
+  st.shapeSent = false;
   st.index = index;
 }
 
@@ -823,14 +842,19 @@ function pSyntax(rc, st) {
   const lm = st.lastMode;
   const mode = rc.bit(md.modeScale + lm) ? SCALE : rc.bit(md.modeVel + lm) ? VELOCITY : HOLD;
   let scale = 0;
+  let shape = st.shape, shift = st.shapeShift, sent = null;
   if (mode === SCALE) {
-    const aPred = st.predictedScale();
-    const unit = st.scaleUnit();
+    if (rc.bit(md.shapeNew)) {
+      sent = shape = shapeSyntax(rc, st, mask);
+      shift = SENT_SHIFT;
+    }
+    const aPred = st.predictedScale(shape, shift);
+    const unit = st.scaleUnit(shape, shift);
     const da = signed(rc, md.scaleZero, md.scaleSign, md.scaleMag, "scale correction");
     scale = aPred + da * unit;
     if (Math.abs(scale) > MAX_SCALE) throw new ProtocolError(`damaged frame message: scale ${scale} beyond ${MAX_SCALE}`);
   }
-  const base = st.base(mode, scale);
+  const base = st.base(mode, scale, shape, shift);
   const refs = st.refs(mask);
   const q = st.held.slice();
   const e = new Array(n).fill(0);
@@ -852,10 +876,38 @@ function pSyntax(rc, st) {
     q[p] = v;
     nz[p] = d !== 0 ? 1 : 0;
   }
-  return { q, step, mode, e, mask, nz };
+  return { q, step, mode, e, mask, nz, shape: sent };
+}
+
+/** A sent shape: per masked position "same as the previous masked value", or zero, or sign + SHAPE_BITS bypass bits. */
+function shapeSyntax(rc, st, mask) {
+  const md = st.models;
+  const out = new Array(st.n).fill(0);
+  let last = 0;
+  for (let p = 0; p < st.n; p++) {
+    if (!mask[p]) continue;
+    if (last !== 0 && rc.bit(md.shapeSame)) {
+      out[p] = last;
+      continue;
+    }
+    if (!rc.bit(md.shapeNz)) {
+      out[p] = last = 0;
+      continue;
+    }
+    const neg = rc.bit(md.shapeSign);
+    const m = rc.bypass(SHAPE_BITS) + 1;
+    out[p] = last = neg ? -m : m;
+  }
+  return out;
 }
 
 function applyP(st, r) {
+  if (r.shape !== null) {
+    st.shape = r.shape.slice();
+    st.shapeNorm = r.shape.reduce((a, v) => a + Math.abs(v), 0);
+    st.shapeShift = SENT_SHIFT;
+    st.shapeSent = true;
+  }
   st.mask = r.mask;
   for (let p = 0; p < st.n; p++) if (r.mask[p]) st.lastNz[p] = r.nz[p];
   st.updateScores(r.e);
@@ -897,9 +949,8 @@ export class Decoder {
       throw new ProtocolError(`unknown message kind: first byte 0x${b[0].toString(16).padStart(2, "0")} is neither a msgpack map (control) nor 0x00-0x7f (frame message)`);
     }
     if (this.config === null) throw new ProtocolError("frame message before the hello: a stream starts with a hello control message");
-    if (b.length < 2) throw new ProtocolError("frame message of 1 byte: the header is 2 bytes");
-    const head = (b[0] << 8) | b[1];
-    const intra = (head & 0x4000) !== 0;
+    const head = b[0]; // protocol v2: 1-byte header 0 I s5..s0
+    const intra = (head & INTRA_FLAG) !== 0;
     const seq = head & (SEQ_MOD - 1);
     const events = [];
     if (this.expectedSeq !== null && seq !== this.expectedSeq) {
@@ -946,9 +997,9 @@ export class Decoder {
 
   decode(b, intra) {
     const cfg = this.config, st = this.st;
-    let pos = 2, index = 0;
+    let pos = 1, index = 0;
     if (intra) {
-      [index, pos] = readLeb128(b, 2);
+      [index, pos] = readLeb128(b, 1);
       if (index > MAX_INDEX) throw new ProtocolError(`intra frame index ${index} beyond ${MAX_INDEX}`);
       if (this.lastIndex !== null && index <= this.lastIndex) {
         throw new ProtocolError(`intra frame index ${index} does not follow ${this.lastIndex}: indices must increase`);
@@ -970,10 +1021,8 @@ export class Decoder {
         raw.push([st.index, st.held.slice(), st.mask.slice(), false, MODE_NAMES[r.mode]]);
       }
       k += 1;
+      if (k >= cfg.frames_per_message) break; // a full message ends without the flag
       if (!rc.bit(st.models.more + Math.min(k, MORE_CTX - 1))) break;
-      if (k >= cfg.frames_per_message) {
-        throw new ProtocolError(`damaged frame message: more than frames_per_message = ${cfg.frames_per_message} frames`);
-      }
     }
     rc.finish();
     const out = [];

@@ -35,8 +35,10 @@ const state = (window.emoface = {
   decodeMs: 0, // total time in Decoder.receive
   drawMs: 0, // total time in SvgFace.draw
   errors: [],
+  recent: [], // the last RECENT frames handed to the face: [index, held values]
   ready: false,
 });
+const RECENT = 200;
 
 let face = null;
 let conn = null;
@@ -175,6 +177,8 @@ class Connection {
     this.gapIsLoss = false;
     state.lastIndex = fr.index;
     state.frames += 1;
+    state.recent.push([fr.index, Array.from(fr.held)]);
+    if (state.recent.length > RECENT) state.recent.splice(0, state.recent.length - RECENT);
     if (!this.carried) this.carried = Uint8Array.from(fr.mask);
     else for (let j = 0; j < 68; j++) this.carried[j] |= fr.mask[j];
     show(fr, this.carried);
