@@ -49,8 +49,9 @@ MAX_INDEX = (1 << 31) - 1
 SCALE_BITS = 12
 #: Largest |scale| a frame may code (SPEC.md §5.5).
 MAX_SCALE = 1 << 28
-#: A sent (explicit) shape: values |S| <= 2^SHAPE_BITS, scale shift SCALE_BITS + SHAPE_BITS.
-SHAPE_BITS = 15
+#: A sent shape: values |S| <= 2^SHAPE_BITS (sign + SHAPE_BITS bypass bits each), scale shift SCALE_BITS + SHAPE_BITS.
+#: 13 bits: the largest FAP of the shape to 1/8191 of its value (exact frames up to ~1000 steps; beyond, residuals).
+SHAPE_BITS = 13
 SHAPE_MAX = (1 << SHAPE_BITS) - 1
 #: The encoder sends a shape when the frame is this collinear with the previous one (relative, float).
 COLLINEAR_TOL = 1e-7
@@ -819,8 +820,10 @@ class Encoder:
         shape = [int(v) for v in np.round(x * (SHAPE_MAX / mx))]
         shape = [v if mk else 0 for v, mk in zip(shape, m)]
         st = self._st
-        if st.shape_sent and shape == st.shape:
-            return None
+        if st.shape_sent:
+            cur = np.array(st.shape, dtype=np.float64)
+            if np.abs(np.where(m, x * (SHAPE_MAX / mx), 0.0) - cur).max() <= 1.0:
+                return None  # the decoders' shape is this direction already (to its precision)
         return shape
 
     def _choose(self, q: list[int], m: list[bool], step: int, new_shape: list[int] | None = None) -> _Target:

@@ -76,3 +76,17 @@ def test_spec_error_cases():
     dec.receive(ex[0][0])
     dec.receive(ex[1][0])
     assert dec.receive(ex[3][0]) == [Loss(expected_seq=1, got_seq=2, messages_lost=1)]
+
+
+def test_an_empty_body_decodes_as_every_likelier_outcome():
+    ex = examples()["A"]
+    dec = Decoder()
+    for data, _ in ex[:4]:
+        dec.receive(data)
+    frames = [e for e in dec.receive(b"\x03") if isinstance(e, Frame)]  # SPEC.md §8: header byte alone
+    assert len(frames) == 1 and frames[0].index == 3 and not frames[0].intra
+
+
+def test_header_is_one_byte_with_a_6_bit_seq():
+    ex = examples()["A"]
+    assert [d[0] for d, _ in ex[1:]] == [0x40, 0x01, 0x02, 0x03]
