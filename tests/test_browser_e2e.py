@@ -39,7 +39,11 @@ def server():
 
 
 def run(coro, timeout: float = 60.0):
-    return asyncio.run(asyncio.wait_for(coro, timeout))
+    """Run a coroutine to completion in a thread of its own (Playwright's sync API owns this thread's loop)."""
+    import concurrent.futures
+
+    with concurrent.futures.ThreadPoolExecutor(1) as pool:
+        return pool.submit(asyncio.run, asyncio.wait_for(coro, timeout)).result()
 
 
 # ---------------------------------------------------------------- the Python subscriber against a live server
@@ -360,14 +364,14 @@ def test_player_plays_worried(browser, server):
     lexicon = [w["word"] for w in server.get("/emotions").json()["words"] if w["activation"] is not None]
     assert page.evaluate("Array.from(document.querySelectorAll('#words option')).map(o => o.value)") == lexicon  # the suggestions
     assert "live" in page.inner_text("#conn")
-    mouth = page.get_attribute("#shape-lip_upper", "d")
+    mouth = page.get_attribute("#shape-mouth", "d")
     brow = page.get_attribute("#shape-brow_l", "d")
     before = page.evaluate("window.emoface.frames")
     page.fill("#word", "worried")
     page.click("#play")
     page.wait_for_function("() => document.querySelector('#play-status').textContent.startsWith('playing worried')", timeout=10000)
     page.wait_for_function(
-        "([m, b]) => document.querySelector('#shape-lip_upper').getAttribute('d') !== m && document.querySelector('#shape-brow_l').getAttribute('d') !== b",
+        "([m, b]) => document.querySelector('#shape-mouth').getAttribute('d') !== m && document.querySelector('#shape-brow_l').getAttribute('d') !== b",
         arg=[mouth, brow], timeout=10000,
     )
     page.wait_for_function(f"() => window.emoface.frames > {before} + 25", timeout=15000)
