@@ -19,7 +19,15 @@ reconstruction, adaptive arithmetic coding with models reset at intra frames;
   side information and follows whatever face model the stream drives;
 - adaptive binary contexts per FAP (moved last frame or not, predicted or
   not), a mask-changed flag (masks rarely change), an all-zero flag, and
-  nothing at all for FAPs outside the stream's FAP set.
+  nothing at all for FAPs outside the stream's FAP set;
+- **sent shapes** (protocol version 2): when the encoder's float input moves
+  along one direction (a synthesised expression is one envelope times one
+  shape), it sends that direction once as a 13-bit shape; every later frame
+  of the expression is then ``round(a * shape)`` with only the scale ``a``
+  coded against its extrapolation, so the residuals are zero;
+- **1-byte headers** and a range coder that puts each decision's likelier
+  outcome at the bottom of the interval: a fully predicted frame is a 1-byte
+  message (SPEC.md §4, §5.1).
 
 The encoder never emits a frame its decoder cannot read: both sides run the
 same state machine (:class:`_State`) and the same frame syntax
@@ -55,6 +63,8 @@ SHAPE_BITS = 13
 SHAPE_MAX = (1 << SHAPE_BITS) - 1
 #: The encoder sends a shape when the frame is this collinear with the previous one (relative, float).
 COLLINEAR_TOL = 1e-7
+#: ... and only for frames whose largest value is at least this many steps (smaller: no direction worth sending).
+SHAPE_MIN_STEPS = 1e-3
 #: Cross-FAP match scores saturate at this.
 SCORE_MAX = 15
 #: Exp-Golomb prefix limits (ones before the terminating zero).
@@ -810,9 +820,9 @@ class Encoder:
         times one shape, as synthesised expressions are) and the decoders' shape is not that direction yet."""
         xp = self._prev_x
         mx = float(np.abs(x).max()) if len(x) else 0.0
-        if mx == 0.0:
-            return None
-        if np.abs(xp).max() > 0:
+        if mx < SHAPE_MIN_STEPS:
+            return None  # (nearly) neutral: no direction worth sending
+        if np.abs(xp).max() >= SHAPE_MIN_STEPS:
             c = float(x @ xp) / float(xp @ xp)
             if abs(c - 1.0) < 1e-9 or np.abs(x - c * xp).max() > COLLINEAR_TOL * mx:
                 return None  # not moving (hold is cheaper), or not one shape under one envelope

@@ -10,7 +10,7 @@ from protocol.framing import split_messages
 from protocol.messages import decode_message
 from protocol.quantize import steps
 
-FAST = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+FAST = settings(max_examples=int(__import__("os").environ.get("FUZZ_EXAMPLES", 300)), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 FAPS = (3, 4, 5, 19, 20, 48)
 
 
@@ -25,7 +25,21 @@ def _stream(seed):
     return msgs + enc.end()
 
 
+def _expression(seed):
+    """One shape under one envelope (a synthesised expression): frames that send shapes and scales."""
+    rng = np.random.default_rng(seed)
+    enc = Encoder(StreamConfig(faps=FAPS, intra_interval=7, frames_per_message=2))
+    shape = np.zeros(68)
+    shape[[j - 1 for j in FAPS]] = rng.integers(-400, 400, len(FAPS)) * 2.0
+    env = [0.0] + [3 * u * u - 2 * u ** 3 for u in np.linspace(0.1, 1, 9)] + [1.0] * 3
+    msgs = [enc.hello()]
+    for e in env + env[::-1]:
+        msgs += enc.encode(shape * e)
+    return msgs + enc.end()
+
+
 BASE = _stream(0)
+SYNTH = _expression(1)
 
 
 @FAST
@@ -49,8 +63,10 @@ def test_arbitrary_control_bytes(data):
 
 
 @FAST
-@given(st.integers(1, len(BASE) - 2), st.integers(0, 63), st.integers(0, 255), st.booleans())
-def test_mutated_real_messages(i, pos, byte, truncate):
+@given(st.sampled_from([BASE, SYNTH]), st.integers(1, 1000), st.integers(0, 63), st.integers(0, 255), st.booleans())
+def test_mutated_real_messages(base, i, pos, byte, truncate):
+    BASE = base
+    i = 1 + i % (len(BASE) - 2)
     dec = Decoder()
     for m in BASE[:i]:
         dec.receive(m)
@@ -103,3 +119,30 @@ def test_encoder_output_always_decodes_within_half_a_step(fq, fpm, ii, rows):
     assert len(got) == len(rows)
     for fr, r in zip(got, rows):
         assert np.all(np.abs(fr.values[cols] - np.array(r)) <= steps(fq)[cols] / 2 + 1e-6)
+
+
+@FAST
+@given(
+    st.integers(1, 31),
+    st.integers(1, 4),
+    st.integers(1, 30),
+    st.lists(st.floats(-3000, 3000, allow_nan=False), min_size=6, max_size=6),
+    st.lists(st.floats(-1.5, 1.5, allow_nan=False), min_size=1, max_size=30),
+)
+def test_one_shape_under_any_envelope_decodes_within_half_a_step(fq, fpm, ii, shape, env):
+    enc = Encoder(StreamConfig(faps=FAPS, fap_quant=fq, frames_per_message=fpm, intra_interval=ii, clamp=True))
+    dec = Decoder()
+    dec.receive(enc.hello())
+    cols = [j - 1 for j in FAPS]
+    got, want = [], []
+    for e in [0.0] + env:
+        v = np.zeros(68)
+        v[cols] = np.array(shape) * e
+        want.append(v[cols])
+        for m in enc.encode(v):
+            got += [x for x in dec.receive(m) if isinstance(x, Frame)]
+    for m in enc.flush():
+        got += [x for x in dec.receive(m) if isinstance(x, Frame)]
+    assert len(got) == len(want)
+    for fr, w in zip(got, want):
+        assert np.all(np.abs(fr.values[cols] - w) <= steps(fq)[cols] / 2 + 1e-6)
