@@ -18,10 +18,38 @@ bridge is a linear model read from ``profiles/data/arkit_blendshapes.csv``
   (:func:`unrepresented_faps`: e.g. the outer-lip FAPs 51-60 except the corner
   stretch, the ears) are left out of the fit.
 
-The round trip FAPs -> blendshapes -> FAPs is lossy where ARKit has no shape
-for a FAP on its own (the mid brow F33/F34 moves only with the inner or the
-outer brow); ``tests/test_arkit.py`` checks that for every published profile the
-analysis still reads the same emotion.
+**What ARKit cannot carry.** Apple's rig has five brow shapes for MPEG-4's
+eight brow FAPs: browDownLeft/Right (FACS AU4: the brow lowers and is drawn
+together, so lowering also squeezes, Table 1 lists F31-F38 under AU4),
+browInnerUp (AU1, both sides at once) and browOuterUpLeft/Right (AU2). There
+is no mid-brow shape: on every ARKit face the mid brow F33/F34 is an
+interpolation, ``F33 = (F31 + F35) / 2 - 0.28 F37`` exactly for this basis
+(:data:`INTERPOLATED_FAPS`, :func:`interpolated_points`). The fit therefore
+does not chase F33/F34 (weight 0: raising the inner and outer brow to fake a
+mid-brow raise shows as a raise of the whole brow) and :func:`arkit_json` names
+them under ``"interpolated"``. An analysis of a face driven through the bridge
+should treat the mid-brow points 4.3/4.4 as unobserved (``tests/test_arkit.py``
+does; :mod:`client.vision` does for MediaPipe's scores).
+
+**The fit keeps what Table 3 measures.** Besides the FAP error, the fit
+minimises the error of Table 3's features (Raouzaiou et al. 2002, Sec. 3.1:
+brow-to-eye distances, eye openings, mouth opening and width; linearised on the
+CANDIDE-3 neutral face of :mod:`profiles.adapters`), each in units of the
+analysis' noise floor (``FEATURE_NOISE``, the default of
+:mod:`profiles.membership`): one noise floor of feature error costs as much as
+a full-scale FAP error. So where ARKit cannot reproduce two FAPs separately it
+keeps their visible sum: anger P(1)'s lids (F19 = -265, F21 = +265) need
+eyeSquint at 1.5, out of range; the fit keeps the eye opening f12 = -(F19 + F21)
+at 0 instead of splitting the error between the lids. Targets follow the
+forward model's conventions (:mod:`protocol.point_motion`): where a frame
+carries F6/F7 without F53/F54, the outer lip corners follow F6/F7, so the
+target of F53/F54 is F6/F7 (every ARKit mouth shape moves both alike).
+
+The round trip FAPs -> blendshapes -> FAPs stays lossy where ARKit has no
+shape for a FAP on its own; ``tests/test_arkit.py`` checks for every
+published profile whether the analysis still reads the same emotion, and names
+the two profiles (anger P(1), P(2): the inner brow lowered with no squeeze) it
+cannot keep.
 """
 
 from __future__ import annotations
@@ -62,6 +90,10 @@ SPARSITY = 2e-3
 #: neutral": it pulls weakly. An uncarried FAP that Table 3 does observe (F5 beside anger's F4) is held at
 #: neutral with full weight: the analysis reads it, and a profile that leaves it out expects it still.
 ABSENT_WEIGHT = 0.05
+#: FAPs no ARKit blendshape moves on its own: the mid brow (see the module docstring). Weight 0 in the fit.
+INTERPOLATED_FAPS: tuple[int, ...] = (33, 34)
+#: Scale of the Table 3 feature term of the fit (FAP units): the analysis' default noise floor.
+FEATURE_NOISE = 32.0
 
 
 @cache
@@ -70,6 +102,44 @@ def observed_faps() -> frozenset[int]:
     from profiles.tables import features
 
     return frozenset(j for f in features() for j in f.faps)
+
+
+@cache
+def expression_faps() -> frozenset[int]:
+    """FAPs some archetype's vocabulary names (Raouzaiou et al. 2002, Table 2 via profiles.tables.vocabularies)."""
+    from profiles.tables import vocabularies
+
+    return frozenset(j for v in vocabularies().values() for j in v)
+
+
+def interpolated_points() -> tuple[str, ...]:
+    """The feature points the :data:`INTERPOLATED_FAPS` move (4.3, 4.4): unobserved on a face driven through ARKit."""
+    from protocol.point_motion import CONTRIBUTIONS
+
+    return tuple(sorted({c.point for c in CONTRIBUTIONS if c.fap in INTERPOLATED_FAPS and c.unless is None}))
+
+
+@cache
+def _feature_term() -> np.ndarray:
+    """(k, 68): Table 3's features linearised on CANDIDE-3's neutral face, / FEATURE_NOISE, less the mid-brow ones."""
+    from profiles.adapters import CANDIDE3_NEUTRAL
+    from profiles.forward import UNLESS_FAPS, FeatureModel
+    from profiles.tables import features
+
+    model = FeatureModel({p: list(v) for p, v in CANDIDE3_NEUTRAL.items()})
+    J = np.nan_to_num(model.jacobian(frozenset(UNLESS_FAPS)))  # ARKit's mouth shapes carry F53/F54 with F6/F7
+    keep = [i for i, f in enumerate(features()) if not set(f.faps) <= set(INTERPOLATED_FAPS)]
+    J = J[keep] / FEATURE_NOISE
+    J.setflags(write=False)
+    return J
+
+
+@cache
+def _implied() -> tuple[tuple[int, int], ...]:
+    """(fap, unless) pairs of the forward model: the point FAP ``fap`` moves follows it unless ``unless`` is carried."""
+    from protocol.point_motion import CONTRIBUTIONS
+
+    return tuple(sorted({(c.fap, c.unless) for c in CONTRIBUTIONS if c.unless is not None}))
 
 
 class ArkitError(ValueError):
@@ -227,7 +297,8 @@ def _solver() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     scale = np.abs(B).max(axis=0)
     inv = np.where(scale > 0, 1.0 / np.where(scale > 0, scale, 1.0), 0.0)
     Bs = B * inv  # rows: blendshapes, columns: FAPs in full-scale units
-    G = Bs @ Bs.T + RIDGE * np.eye(52)
+    BJ = B @ _feature_term().T  # (52, k): the feature change per blendshape
+    G = BJ @ BJ.T + RIDGE * np.eye(52)  # the constant part of the normal matrix
     return inv, Bs, G
 
 
@@ -241,11 +312,19 @@ def faps_to_blendshapes(
     or an array (68,) / (frames, 68). FAPs a frame does not carry (``mask``
     False, absent from the mapping, or zero in an array given without a mask)
     have target 0, the neutral face, at weight 1 if a Table 3 feature observes
-    them (:func:`observed_faps`), else ``ABSENT_WEIGHT``. The fit
-    minimises ``sum_j c_j ((w @ B - F)_j / s_j)^2 + RIDGE |w|^2 + 2 SPARSITY sum(w)``
-    over w in [0, 1]^52, with s_j the largest value a blendshape gives FAP j
-    and c_j those weights (1 for a carried FAP);
-    FAPs no blendshape moves are ignored. The sparsity term keeps the fit from
+    them (:func:`observed_faps`) or no archetype's vocabulary names them
+    (:func:`expression_faps`: gaze, nose, tongue, ... stay put), else
+    ``ABSENT_WEIGHT``; the mid brow (:data:`INTERPOLATED_FAPS`) has weight 0.
+    Where a frame carries F6/F7 but not F53/F54, the target of F53/F54 is
+    F6/F7's value (the outer corners follow the inner-lip FAPs). The fit
+    minimises::
+
+        sum_j c_j ((w @ B - F)_j / s_j)^2 + sum_i ((J (w @ B - F))_i)^2 + RIDGE |w|^2 + 2 SPARSITY sum(w)
+
+    over w in [0, 1]^52, with s_j the largest value a blendshape gives FAP j,
+    c_j those weights (1 for a carried FAP) and J Table 3's features per unit
+    FAP on CANDIDE-3, divided by ``FEATURE_NOISE`` (the mid-brow features f9,
+    f10 left out); FAPs no blendshape moves are ignored. The sparsity term keeps the fit from
     pairing opposite shapes that cancel (a pucker undone by a smile), which an
     avatar would show as a grimace. Exact: a primal active-set method on the
     bounds (Lawson-Hanson's, with an upper bound), frame by frame.
@@ -267,15 +346,23 @@ def faps_to_blendshapes(
         m = F != 0
     if not np.all(np.isfinite(F)):
         raise ArkitError("FAP values must be finite numbers (got NaN or infinity)")
-    inv, Bs, _ = _solver()
+    m = m.copy()
+    for j, u in _implied():  # an outer corner the frame moves through F6/F7 (no F53/F54): its target is F6/F7's value
+        follow = m[:, j - 1] & ~m[:, u - 1]
+        F[follow, u - 1] = F[follow, j - 1]
+        m[follow, u - 1] = True
+    inv, Bs, G0 = _solver()
     held = np.zeros(68, dtype=bool)
     held[[j - 1 for j in observed_faps()]] = True
+    held[[j - 1 for j in range(1, 69) if j not in expression_faps()]] = True  # no archetype moves them: neutral
     c = np.where(m | held, 1.0, ABSENT_WEIGHT)  # (frames, 68): weight of each FAP's squared error
-    H = (F * inv * c) @ Bs.T - SPARSITY  # (frames, 52): minimise 1/2 w G w - H w
-    ridge = RIDGE * np.eye(52)
+    c[:, [j - 1 for j in INTERPOLATED_FAPS]] = 0.0
+    J = _feature_term()
+    BJ = _basis() @ J.T
+    H = (F * inv * c) @ Bs.T + (F @ J.T) @ BJ.T - SPARSITY  # (frames, 52): minimise 1/2 w G w - H w
     w = np.empty_like(H)
     for i in range(H.shape[0]):
-        w[i] = _box_qp((Bs * c[i]) @ Bs.T + ridge, H[i])
+        w[i] = _box_qp((Bs * c[i]) @ Bs.T + G0, H[i])
     return w[0] if single else w
 
 
@@ -382,7 +469,8 @@ def arkit_json(values: Mapping[int | str, float] | np.ndarray, mask: np.ndarray 
     """The ``format=arkit`` answer for one FAP frame: coefficients, the FAPs they show, and what is lost.
 
     ``{"blendshapes": {name: w, ... all 52}, "faps": {"F3": v, ...} (w @ B, non-zero),
-    "unrepresented": ["F59", ...] (FAPs of the input no blendshape moves)}``
+    "unrepresented": ["F59", ...] (FAPs of the input no blendshape moves),
+    "interpolated": ["F33", "F34"] (FAPs an ARKit face shows only as an interpolation of others)}``
     """
     F = _fap_array(values)
     if F.ndim != 1:
@@ -396,4 +484,5 @@ def arkit_json(values: Mapping[int | str, float] | np.ndarray, mask: np.ndarray 
         "blendshapes": weights_dict(w),
         "faps": {fap_key(j + 1): round(float(v), 1) for j, v in enumerate(shown.tolist()) if abs(v) >= 0.05},
         "unrepresented": lost,
+        "interpolated": [fap_key(j) for j in INTERPOLATED_FAPS],
     }

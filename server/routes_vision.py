@@ -93,7 +93,9 @@ def arkit_synthesis(result, *, fps: float = 25.0, onset: float = 0.5, apex: floa
     """The ``format=arkit`` body of ``GET /synthesize`` for a :class:`profiles.synthesis.Synthesis`.
 
     ``result.to_json()`` plus ``"arkit"``: the apex coefficients of the 52
-    blendshapes, the FAPs they show, the FAPs no blendshape carries, and the
+    blendshapes, the FAPs they show, the FAPs no blendshape carries
+    (``"unrepresented"``), the FAPs an ARKit face shows only as an interpolation
+    of others (``"interpolated"``: the mid brow), and the
     animation (neutral -> expression -> neutral, the same timing as
     ``format=fap``) as one list of 52 coefficients per frame, in the order of
     ``"names"``.
@@ -110,6 +112,7 @@ def arkit_synthesis(result, *, fps: float = 25.0, onset: float = 0.5, apex: floa
         "blendshapes": apex_json["blendshapes"],
         "faps": apex_json["faps"],
         "unrepresented": apex_json["unrepresented"],
+        "interpolated": apex_json["interpolated"],
         "animation": {"fps": fps, "frames": [[round(float(v), 4) for v in row] for row in weights]},
         "mapping": "profiles/data/arkit_blendshapes.csv",
     }

@@ -1,4 +1,4 @@
-"""The ARKit-52 bridge (profiles/arkit.py, profiles/data/arkit_blendshapes.csv)."""
+"""The ARKit-52 bridge (profiles/arkit.py, profiles/data/arkit_blendshapes.csv), and GET /synthesize?format=arkit on a real server."""
 
 from __future__ import annotations
 
@@ -124,31 +124,43 @@ def test_arkit_json_names_the_faps_it_loses():
     assert out["unrepresented"] == ["F59"]
 
 
-def _analysis_emotion(face, values: np.ndarray) -> str:
+def _analysis_emotion(face, values: np.ndarray, unobserved: tuple[str, ...] = ()) -> str:
     from profiles.analysis import analyze
     from profiles.track import Track
 
-    track = Track.from_json({"neutral": face.feature_points(), "frames": [face.feature_points(values)], "fps": 25})
+    frame = face.feature_points(values)
+    for point in unobserved:
+        frame[point] = None
+    track = Track.from_json({"neutral": face.feature_points(), "frames": [frame], "fps": 25})
     return analyze(track).decisions[0]
 
 
-#: Profiles whose round trip the analysis does not yet read as the same emotion (see the report in .coord/vision.md):
-#: ARKit has 5 brow shapes for the 8 brow FAPs (no mid-brow shape, squeeze only with browDown), and the analysis
-#: holds every feature a profile does not move at 0 within its noise floor, so the brow side effects cost the match.
-KNOWN_LOSSY = {("anger", 1), ("anger", 2), ("joy", 1), ("joy", 2), ("joy", 3), ("disgust", 0), ("fear", 3), ("fear", 6), ("surprise", 2)}
+#: Profiles whose round trip the analysis does not read as the same emotion (measured; see .coord/vision.md).
+#: ARKit's only brow-lowering shape is browDown (FACS AU4), which also draws the brows together (F37/F38 = 0.7 x the
+#: inner lowering). anger P(1)/P(2) lower the inner brow (F31 = -140) with no squeeze, and the closed-world analysis
+#: holds their squeeze at 0 (f15 in [0, 0] +- 32). The fit stops at browDown 0.23/0.20: f5 = -42 (class [-200, -80],
+#: membership 0.36) and f15 = 60 (membership 0); anger P(0), the profile that has a squeeze, also wants the outer brow
+#: down (f7 in [-113, -40]) where the fit shows +14 (it holds F35 at neutral with browOuterUp, which fear P(3) needs).
+#: Every belief is 0 and eq. 11 falls to neutral. No ARKit face is anger P(1)/P(2) (LP over all 52 coefficients:
+#: f5 misses the class by 1.33 margins at best).
+KNOWN_LOSSY = {("anger", 1), ("anger", 2)}
 
 
 @pytest.mark.parametrize(
     "profile",
     [
-        pytest.param(p, marks=pytest.mark.xfail(strict=True, reason="ARKit brow basis too coarse for this profile (KNOWN_LOSSY)"))
+        pytest.param(p, marks=pytest.mark.xfail(strict=True, reason="ARKit lowers the brows only with a squeeze (browDown, AU4); this profile forbids the squeeze (KNOWN_LOSSY)"))
         if (p.emotion, p.index) in KNOWN_LOSSY else p
         for p in archetypal_profiles()
     ],
     ids=lambda p: f"{p.emotion}-P{p.index}",
 )
 def test_round_trip_keeps_the_emotion_the_analysis_reads(profile):
-    """FAPs -> blendshapes -> FAPs, shown on the predefined face model and read back by the analysis."""
+    """FAPs -> blendshapes -> FAPs, shown on the predefined face model and read back by the analysis.
+
+    The face after the round trip is read as a user of the bridge gets it: the mid-brow points, which no ARKit
+    shape moves on its own (their motion is interpolated from the inner and outer brow), are unobserved.
+    """
     pytest.importorskip("profiles.analysis", reason="the analysis subsystem (issue 4) is not in this tree yet")
     from client.face_model import load_model
 
@@ -157,5 +169,79 @@ def test_round_trip_keeps_the_emotion_the_analysis_reads(profile):
     mask = values != 0
     before = _analysis_emotion(face, values)
     after_values = arkit.round_trip(values, mask)
-    after = _analysis_emotion(face, after_values)
+    after = _analysis_emotion(face, after_values, arkit.interpolated_points())
     assert after == before, f"{profile.emotion} P({profile.index}): analysis read {before} before, {after} after the ARKit round trip"
+
+
+def test_the_mid_brow_is_an_interpolation_on_every_arkit_face():
+    """No blendshape moves F33/F34 on its own: over random ARKit faces F33 is a fixed mix of F31, F35 and F37."""
+    assert arkit.INTERPOLATED_FAPS == (33, 34) and arkit.interpolated_points() == ("4.3", "4.4")
+    rng = np.random.default_rng(3)
+    F = arkit.blendshapes_to_faps(rng.uniform(0, 1, (200, 52)))
+    for mid, (inner, outer, squeeze) in ((33, (31, 35, 37)), (34, (32, 36, 38))):
+        X = F[:, [inner - 1, outer - 1, squeeze - 1]]
+        coef, *_ = np.linalg.lstsq(X, F[:, mid - 1], rcond=None)
+        assert np.allclose(X @ coef, F[:, mid - 1], atol=1e-6)
+        assert coef[:2] == pytest.approx([0.5, 0.5])
+    # asked for a mid-brow raise alone, the bridge leaves the brows alone rather than raising the whole brow
+    shown = arkit.round_trip({"F33": 100, "F34": 100})
+    assert np.all(np.abs(shown[[30, 31, 34, 35]]) < 5)
+    assert arkit.arkit_json({"F33": 100})["interpolated"] == ["F33", "F34"]
+
+
+def test_the_fit_keeps_the_eye_opening_when_the_lids_cannot_be_split():
+    # anger P(1): upper lid up 265, lower lid up 265 (needs eyeSquint at 1.5): the opening F19 + F21 stays 0
+    shown = arkit.round_trip({"F19": -265, "F21": 265, "F20": -265, "F22": 265})
+    assert abs(shown[18] + shown[20]) < 10 and abs(shown[19] + shown[21]) < 10
+    assert shown[18] < -100, "the upper lid still rises"
+    assert np.all(np.abs(shown[22:26]) < 1000), "the gaze stays put (no archetype moves the eyeballs)"
+
+
+def test_outer_lip_corners_follow_f6_where_f53_is_absent():
+    # surprise P(2) carries F6/F7 and no F53/F54: the outer corners 8.3/8.4 move with F6/F7 (protocol.point_motion)
+    shown = arkit.round_trip({"F6": -82, "F7": -82})
+    assert shown[52] == pytest.approx(-82, abs=8) and shown[5] == pytest.approx(-82, abs=8)
+
+
+# ------------------------------------------------------------------ GET /synthesize?format=arkit on a real server
+
+
+@pytest.fixture(scope="module")
+def srv():
+    from server_harness import ServeProcess
+
+    with ServeProcess() as s:
+        yield s
+
+
+def test_synthesize_arkit_format_on_a_real_server(srv):
+    r = srv.get("/synthesize", params={"word": "joyful", "format": "arkit", "fps": 10, "onset": 0.3, "apex": 0.2, "offset": 0.3})
+    assert r.status_code == 200, r.text
+    body = r.json()
+    assert body["format"] == "arkit" and body["word"] == "joyful" and body["sources"] == [{"emotion": "joy", "index": 0}]
+    out = body["arkit"]
+    assert out["names"] == list(arkit.ARKIT_BLENDSHAPES) and out["mapping"] == "profiles/data/arkit_blendshapes.csv"
+    assert set(out["blendshapes"]) == set(arkit.ARKIT_BLENDSHAPES) and out["interpolated"] == ["F33", "F34"]
+    frames = np.array(out["animation"]["frames"])
+    assert out["animation"]["fps"] == 10 and frames.shape == (body["timing"]["frames"], 52)
+    assert np.all((frames >= 0) & (frames <= 1))
+    assert np.allclose(frames[0], 0) and np.allclose(frames[-1], 0), "the animation starts and ends neutral"
+    apex = arkit.weights_array(out["blendshapes"])
+    peak = frames[int(np.argmax(frames.sum(axis=1)))]
+    assert np.allclose(peak, apex, atol=1e-3), "the apex frame carries the apex coefficients"
+    # the blendshapes the server sends show FAPs the analysis reads as joy
+    from client.face_model import load_model
+
+    shown = arkit.blendshapes_to_faps(apex)
+    said = np.zeros(68)
+    for key, v in out["faps"].items():
+        said[int(key[1:]) - 1] = v
+    assert np.allclose(said, shown, atol=0.5), "the FAPs the body names are the ones its coefficients show"
+    assert _analysis_emotion(load_model(), shown, arkit.interpolated_points()) == "joy"
+
+
+def test_synthesize_arkit_format_errors_are_json(srv):
+    r = srv.get("/synthesize", params={"word": "joyful", "format": "blendshapes"})
+    assert r.status_code == 422 and "format" in r.text
+    r = srv.get("/synthesize", params={"word": "no-such-feeling", "format": "arkit"})
+    assert r.status_code in (404, 422) and r.json()["error"]
