@@ -33,6 +33,8 @@ import time
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from protocol.codec import SEQ_MOD, frame_header  # noqa: E402
+
 WORD = "angry"
 
 
@@ -69,17 +71,6 @@ def wait_http(port: int, path: str = "/healthz", timeout: float = 30) -> None:
 
 
 # ---------------------------------------------------------------- the client process
-
-
-def leb128(data: bytes, pos: int) -> int:
-    n = shift = 0
-    while True:
-        b = data[pos]
-        n |= (b & 0x7F) << shift
-        pos += 1
-        if b < 0x80:
-            return n
-        shift += 7
 
 
 class Reader(asyncio.Protocol):
@@ -134,7 +125,7 @@ class Reader(asyncio.Protocol):
                 break
             p = pos + off
             op = b0 & 0x0F
-            if op == 2 and ln >= 2:
+            if op == 2 and ln >= 1:
                 self.message(buf, p, ln, now)
             elif op == 8:
                 self.closed = int.from_bytes(buf[p : p + 2], "big") if ln >= 2 else 1005
@@ -145,18 +136,21 @@ class Reader(asyncio.Protocol):
         first = buf[p]
         st = self.st
         if first < 0x80:
-            seq = ((first & 0x3F) << 8) | buf[p + 1]
-            if first & 0x40:
-                self.base = (leb128(buf, p + 2), seq)
+            # the header through the protocol's own parser (protocol.codec.frame_header): seq modulo
+            # SEQ_MOD; an intra message carries its frame's absolute index, a P message is the next one
+            head = frame_header(bytes(buf[p : p + min(ln, 8)]))
+            seq = head.seq
+            if head.intra:
+                self.base = (head.index, seq)
             if not st["measuring"]:
-                self.expect = (seq + 1) & 0x3FFF
+                self.expect = (seq + 1) % SEQ_MOD
                 return
             if self.expect is not None and seq != self.expect:
-                self.lost += (seq - self.expect) & 0x3FFF
-            self.expect = (seq + 1) & 0x3FFF
+                self.lost += (seq - self.expect) % SEQ_MOD
+            self.expect = (seq + 1) % SEQ_MOD
             self.delivered += 1
             if self.base is not None:
-                idx = self.base[0] + ((seq - self.base[1]) & 0x3FFF)
+                idx = self.base[0] + (seq - self.base[1]) % SEQ_MOD
                 self.lat.append(now - (st["epoch"] + idx / st["fps"]))
         elif st["measuring"] and b"lost" in bytes(buf[p : p + ln]):
             import msgpack
@@ -193,8 +187,12 @@ async def client_main(args) -> None:
     await asyncio.sleep(float(seconds))
     st["measuring"] = False
     cpu = time.process_time() - cpu0
-    lat = sorted(x for r in readers for x in r.lat)
-    q = lambda f: lat[min(len(lat) - 1, int(f * len(lat)))] * 1000 if lat else float("nan")  # noqa: E731
+    # latencies as a histogram of 0.1 ms bins (the parent merges the client processes' histograms)
+    hist: dict[int, int] = {}
+    for r in readers:
+        for x in r.lat:
+            b = int(x * 10000)
+            hist[b] = hist.get(b, 0) + 1
     out = {
         "subscribers": args.subscribers,
         "connected": st["connected"],
@@ -202,10 +200,8 @@ async def client_main(args) -> None:
         "lost": sum(r.lost for r in readers),
         "lost_notified": sum(r.notices for r in readers),
         "keeping_up": sum(1 for r in readers if r.lost == 0 and r.delivered > 0),
-        "p50_ms": round(q(0.5), 2),
-        "p99_ms": round(q(0.99), 2),
-        "max_ms": round(lat[-1] * 1000, 2) if lat else None,
-        "client_cpu": round(cpu / float(seconds), 3),
+        "hist": hist,
+        "client_cpu": cpu / float(seconds),
         "closed": sum(1 for r in readers if r.closed is not None),
     }
     print(json.dumps(out), flush=True)
@@ -262,22 +258,62 @@ async def baseline_main(args) -> None:
 # ---------------------------------------------------------------- orchestration
 
 
-def run_load(kind: str, n: int, seconds: float, fps: float = 25.0) -> dict:
+def _quantile(hist: dict[int, int], f: float) -> float:
+    """The f-quantile (ms) of a 0.1 ms histogram."""
+    total = sum(hist.values())
+    if not total:
+        return float("nan")
+    want, seen = f * total, 0
+    for b in sorted(hist):
+        seen += hist[b]
+        if seen >= want:
+            return (b + 0.5) / 10
+    return max(hist) / 10
+
+
+def _merge(parts: list[dict]) -> dict:
+    hist: dict[int, int] = {}
+    for part in parts:
+        for b, c in part["hist"].items():
+            hist[int(b)] = hist.get(int(b), 0) + c
+    out = {k: sum(part[k] for part in parts) for k in ("subscribers", "connected", "delivered", "lost", "lost_notified", "keeping_up", "closed")}
+    out.update(
+        p50_ms=round(_quantile(hist, 0.5), 1),
+        p99_ms=round(_quantile(hist, 0.99), 1),
+        max_ms=round((max(hist) + 1) / 10, 1) if hist else None,
+        client_cpu=round(sum(part["client_cpu"] for part in parts), 3),
+        client_cpu_max=round(max(part["client_cpu"] for part in parts), 3),
+    )
+    return out
+
+
+def run_load(kind: str, n: int, seconds: float, fps: float = 25.0, procs: int = 4) -> dict:
+    """One server under load: ``kind`` = "baseline", a uvicorn ws implementation, or one + "/tasks"
+    (EMOFACE_DIRECT_WRITES=false: a writer task per subscriber writes every message, the previous path)."""
     port = free_port()
     env = {k: v for k, v in os.environ.items() if not k.startswith("EMOFACE_")}
     env.update(PYTHONPATH=str(ROOT), EMOFACE_MAX_SUBSCRIBERS=str(n + 100), EMOFACE_RATE_LIMIT="100000", EMOFACE_RATE_BURST="100000", EMOFACE_FPS=str(fps))
+    ws, _, variant = kind.partition("/")
+    if variant == "tasks":
+        env["EMOFACE_DIRECT_WRITES"] = "false"
     if kind == "baseline":
         server = subprocess.Popen([sys.executable, __file__, "--baseline", "--port", str(port), "--fps", str(fps)], env=env, stdout=subprocess.PIPE, text=True)
         epoch = json.loads(server.stdout.readline())["epoch"]
         path = "/"
     else:
-        server = subprocess.Popen([sys.executable, "-m", "server.cli", "serve", "--port", str(port), "--ws", kind], cwd=ROOT, env=env, stdout=subprocess.DEVNULL)
+        server = subprocess.Popen([sys.executable, "-m", "server.cli", "serve", "--port", str(port), "--ws", ws], cwd=ROOT, env=env, stdout=subprocess.DEVNULL)
         wait_http(port)
         path = "/stream/load"
     time.sleep(0.5)
     rss0 = proc_mem(server.pid, "VmRSS")
-    client = subprocess.Popen([sys.executable, __file__, "--client", "--port", str(port), "--path", path, "--subscribers", str(n)], env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
-    ready = json.loads(client.stdout.readline())
+    shares = [n // procs + (1 if i < n % procs else 0) for i in range(procs)]
+    clients = [
+        subprocess.Popen([sys.executable, __file__, "--client", "--port", str(port), "--path", path, "--subscribers", str(k)], env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        for k in shares
+        if k
+    ]
+    readies = [json.loads(c.stdout.readline()) for c in clients]
+    ready = {"ready": sum(r["ready"] for r in readies), "connect_seconds": max(r["connect_seconds"] for r in readies)}
     time.sleep(1.0)
     rss_idle = proc_mem(server.pid, "VmRSS")
     if kind != "baseline":
@@ -287,12 +323,14 @@ def run_load(kind: str, n: int, seconds: float, fps: float = 25.0) -> dict:
         epoch = httpx.get(f"http://127.0.0.1:{port}/channels/load", timeout=10).json()["epoch"]
     time.sleep(1.5)  # past the onset
     cpu0, t0 = proc_cpu(server.pid), time.monotonic()
-    client.stdin.write(f"go {epoch} {fps} {seconds}\n")
-    client.stdin.flush()
-    result = json.loads(client.stdout.readline())
+    for c in clients:
+        c.stdin.write(f"go {epoch} {fps} {seconds}\n")
+        c.stdin.flush()
+    result = _merge([json.loads(c.stdout.readline()) for c in clients])
     cpu = (proc_cpu(server.pid) - cpu0) / (time.monotonic() - t0)
     result.update(
         server=kind,
+        client_procs=len(clients),
         connect_seconds=ready["connect_seconds"],
         server_cpu=round(cpu, 3),
         peak_rss_mb=round(proc_mem(server.pid, "VmHWM") / 2**20, 1),
@@ -300,7 +338,8 @@ def run_load(kind: str, n: int, seconds: float, fps: float = 25.0) -> dict:
         frames_per_s=round(result["delivered"] / seconds),
         frames_per_cpu_s=round(result["delivered"] / seconds / cpu) if cpu > 0 else None,
     )
-    client.wait(30)
+    for c in clients:
+        c.wait(30)
     server.send_signal(signal.SIGTERM)
     try:
         server.wait(20)
@@ -350,7 +389,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--subscribers", type=int, default=1000)
     ap.add_argument("--seconds", type=float, default=10.0)
-    ap.add_argument("--ws", default="websockets-sansio,wsproto", help="uvicorn websocket implementations to run (comma-separated)")
+    ap.add_argument(
+        "--ws",
+        default="websockets-sansio,websockets-sansio/tasks,wsproto",
+        help="servers of ours to run, comma-separated: a uvicorn websocket implementation, or one + '/tasks' (EMOFACE_DIRECT_WRITES=false: a writer task per subscriber, the previous path)",
+    )
+    ap.add_argument("--client-procs", type=int, default=4, help="client processes sharing the subscribers (default 4)")
     ap.add_argument("--rest-seconds", type=float, default=3.0)
     ap.add_argument("--client", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--baseline", action="store_true", help=argparse.SUPPRESS)
@@ -364,18 +408,25 @@ def main() -> None:
     if args.baseline:
         asyncio.run(baseline_main(args))
         return
-    results = [run_load("baseline", args.subscribers, args.seconds)]
+    load_before = os.getloadavg()
+    results = [run_load("baseline", args.subscribers, args.seconds, procs=args.client_procs)]
     for kind in args.ws.split(","):
-        if kind == "wsproto":
+        if kind.startswith("wsproto"):
             try:
                 import wsproto  # noqa: F401
             except ImportError:
                 print("wsproto: not installed (pip install wsproto), skipped")
                 continue
-        results.append(run_load(kind, args.subscribers, args.seconds))
+        results.append(run_load(kind, args.subscribers, args.seconds, procs=args.client_procs))
     base = results[0]
-    cols = ("server", "subscribers", "connected", "delivered", "lost", "lost_notified", "keeping_up", "p50_ms", "p99_ms", "max_ms", "server_cpu", "client_cpu", "peak_rss_mb", "rss_per_idle_sub_kb", "frames_per_s", "frames_per_cpu_s")
-    print(f"load: {args.subscribers} subscribers on one channel at 25 fps for {args.seconds:g} s (loopback, 2 cores)")
+    load_after = os.getloadavg()
+    cols = ("server", "subscribers", "delivered", "lost", "lost_notified", "keeping_up", "p50_ms", "p99_ms", "max_ms", "server_cpu", "client_cpu", "peak_rss_mb", "rss_per_idle_sub_kb", "frames_per_s", "frames_per_cpu_s")
+    print(
+        f"load: {args.subscribers} subscribers on one channel at 25 fps for {args.seconds:g} s (loopback, {os.cpu_count()} cores), "
+        f"{args.client_procs} client processes; load average before {load_before[0]:.2f} {load_before[1]:.2f} {load_before[2]:.2f}, "
+        f"after {load_after[0]:.2f} {load_after[1]:.2f} {load_after[2]:.2f}"
+    )
+    print("  (server_cpu, client_cpu: cores used during the measurement; client_cpu is the sum over the client processes)")
     print("  ".join(f"{c:>12}" for c in cols))
     for r in results:
         print("  ".join(f"{str(r.get(c)):>12}" for c in cols))
@@ -390,7 +441,7 @@ def main() -> None:
         )
     rest = run_rest(args.rest_seconds)
     print(f"REST: /synthesize {rest['synthesize_rps']} req/s, /healthz {rest['healthz_rps']} req/s, ratio {rest['ratio']}")
-    print(json.dumps({"load": results, "rest": rest}))
+    print(json.dumps({"load": results, "rest": rest, "loadavg_before": load_before, "loadavg_after": load_after}))
 
 
 if __name__ == "__main__":

@@ -19,6 +19,7 @@ from fastapi.staticfiles import StaticFiles
 
 from server import errors
 from server.channels import Hub
+from server.direct import CaptureSend
 from server.limits import Guard
 from server.metrics import Metrics, RequestTimer
 from server.settings import Settings
@@ -91,6 +92,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app.add_middleware(Guard, settings=settings, metrics=service.metrics)
     app.add_middleware(RequestTimer, metrics=service.metrics)
+    app.add_middleware(CaptureSend)  # outermost of ours: uvicorn's own websocket send (server/direct.py)
     return app
 
 

@@ -50,7 +50,7 @@ class _Lost:
 class Counters:
     """Plain counters of a hub, read by the metrics collector at scrape time (cheap to bump)."""
 
-    __slots__ = ("frames_encoded", "frames_sent", "bytes_sent", "frames_dropped", "closed_slow")
+    __slots__ = ("frames_encoded", "frames_sent", "bytes_sent", "frames_dropped", "closed_slow", "messages_direct", "messages_queued", "blendshape_frames")
 
     def __init__(self) -> None:
         self.frames_encoded = 0
@@ -58,17 +58,41 @@ class Counters:
         self.bytes_sent = 0
         self.frames_dropped = 0
         self.closed_slow = 0
+        self.messages_direct = 0  #: written by the channel straight to the transport (server/direct.py)
+        self.messages_queued = 0  #: written by a subscriber's writer task (it was behind, or no direct writer)
+        self.blendshape_frames = 0  #: ARKit blendshape frames fitted (once per channel per frame)
 
 
 class Subscriber:
-    """One websocket subscriber: a bounded queue and a writer task.
+    """One websocket subscriber: a bounded queue, and a writer task for what cannot go out at once.
 
-    ``offer()`` is synchronous and never blocks; ``run()`` writes the queue to ``send``.
+    ``offer()`` is synchronous and never blocks. With a :class:`~server.direct.DirectWriter`
+    (``direct``), a message offered while the queue is empty is written straight to the
+    transport (the channel's framed bytes, the same object for everyone); otherwise, or when
+    the transport is paused (the peer does not keep up), it is queued and ``run()`` writes the
+    queue through ``send``. The subscriber is back on the direct path once its queue is empty.
+
+    ``arkit``: the subscriber takes ``blendshapes`` messages instead of FAP frame messages;
+    each one stands alone, so a skipping subscriber resumes at the next one.
     """
 
-    def __init__(self, send: SendFn, close: CloseFn, *, queue_frames: int, max_lag: float, counters: Counters, name: str = "", asgi: bool = False) -> None:
+    def __init__(
+        self,
+        send: SendFn,
+        close: CloseFn,
+        *,
+        queue_frames: int,
+        max_lag: float,
+        counters: Counters,
+        name: str = "",
+        asgi: bool = False,
+        direct: Any = None,
+        arkit: bool = False,
+    ) -> None:
         self.send = send
         self.asgi = asgi  #: ``send`` is the raw ASGI send (takes the event dict): one layer less per frame
+        self.direct = direct
+        self.arkit = arkit
         self._close = close
         self.limit = queue_frames
         self.max_lag = max_lag
@@ -76,6 +100,7 @@ class Subscriber:
         self.name = name
         self.queue: collections.deque = collections.deque()
         self.skipping = False
+        self.sending = False  #: the writer holds a message it has not finished writing
         self.lost = 0  #: frames lost since the last "lost" notice
         self.lost_total = 0
         self.sent = 0
@@ -83,13 +108,30 @@ class Subscriber:
         self.closed: tuple[int, str] | None = None
         self._wake: asyncio.Future | None = None
 
+    def _is_frame(self, message: bytes) -> bool:
+        return wire.is_blendshapes(message) if self.arkit else wire.is_frame(message)
+
+    def _resumes(self, message: bytes) -> bool:
+        """A message a skipping subscriber can resume at (an intra frame; any blendshapes frame)."""
+        return wire.is_blendshapes(message) if self.arkit else wire.is_intra(message)
+
     # -- called by the channel (synchronous, never blocks)
-    def offer(self, message: bytes) -> None:
+    def offer(self, message: bytes, framed: bytes | None = None) -> None:
+        """Send ``message`` now (direct) or queue it; ``framed`` is its websocket frame if the caller has it."""
         if self.closed is not None:
             return
         queue = self.queue
+        if not queue and not self.skipping and not self.sending and self.direct is not None:
+            if self.direct.write(wire.ws_frame(message) if framed is None else framed):
+                self.sent += 1
+                counters = self.counters
+                counters.messages_direct += 1
+                if self._is_frame(message):
+                    counters.frames_sent += 1
+                    counters.bytes_sent += len(message)
+                return
         if self.skipping:
-            if not wire.is_intra(message):
+            if not self._resumes(message):
                 self.lost += 1
                 self.counters.frames_dropped += 1
                 self._check_lag()
@@ -102,14 +144,14 @@ class Subscriber:
             for m in queue:
                 if type(m) is _Lost:  # a notice not yet written: its count is still owed
                     self.lost += m.frames
-                elif wire.is_frame(m):
+                elif self._is_frame(m):
                     dropped += 1
             queue.clear()
             self.lost += dropped
             self.counters.frames_dropped += dropped
             if not self._check_lag():
                 return
-            if wire.is_intra(message):
+            if self._resumes(message):
                 queue.append(_Lost(self.lost))
                 self.lost = 0
             else:
@@ -117,6 +159,8 @@ class Subscriber:
                 self.lost += 1
                 self.counters.frames_dropped += 1
                 return
+        elif not queue and not self.sending:
+            self.caught_up = time.monotonic()  # it had every message until this one
         queue.append(message)
         wake = self._wake
         if wake is not None:
@@ -124,10 +168,10 @@ class Subscriber:
             if not wake.done():
                 wake.set_result(None)
 
-    def offer_control(self, message: bytes) -> None:
-        """A control message: queued unless the subscriber is skipping (it will resync anyway)."""
+    def offer_control(self, message: bytes, framed: bytes | None = None) -> None:
+        """A control message: sent unless the subscriber is skipping (it will resync anyway) or its queue is full."""
         if self.closed is None and not self.skipping and len(self.queue) < self.limit:
-            self.offer(message)
+            self.offer(message, framed)
 
     def _check_lag(self) -> bool:
         behind = time.monotonic() - self.caught_up
@@ -173,12 +217,15 @@ class Subscriber:
                 if type(message) is _Lost:
                     self.lost_total += message.frames
                     message = wire.control("stats", values={"event": "lost", "frames_lost": message.frames, "reason": "subscriber queue full"})
+                self.sending = True
                 if asgi:
                     await send({"type": "websocket.send", "bytes": message})
                 else:
                     await send(message)
+                self.sending = False
                 self.sent += 1
-                if message[0] < 0x80:
+                counters.messages_queued += 1
+                if self._is_frame(message):
                     counters.frames_sent += 1
                     counters.bytes_sent += len(message)
         except Exception as exc:  # the peer went away (or the transport failed): just stop
@@ -186,6 +233,7 @@ class Subscriber:
                 self.closed = (CLOSE_NORMAL, "")
             log.debug("subscriber %s: writer stopped: %r", self.name, exc)
         finally:
+            self.sending = False
             code, reason = self.closed or (CLOSE_NORMAL, "")
             if self.closed is None:
                 self.closed = (code, reason)
@@ -235,7 +283,10 @@ class Channel:
         self.idle_fps = min(s.idle_fps, s.fps)
         self.intra_interval = s.intra_interval
         self.epoch = time.time()
-        self.subscribers: set[Subscriber] = set()
+        self.subscribers: set[Subscriber] = set()  #: all of them (limits, counts)
+        self.fap_subscribers: set[Subscriber] = set()  #: those taking FAP frame messages
+        self.arkit_subscribers: set[Subscriber] = set()  #: those taking blendshapes messages (?format=arkit)
+        self.blendshapes = None  #: a server.blendshapes.BlendshapeStream while arkit_subscribers is not empty
         self.created = time.monotonic()
         self.last_used = time.monotonic()
         self.sources: Sources | None = None
@@ -255,29 +306,46 @@ class Channel:
         limit = self.hub.settings.max_subscribers
         if len(self.subscribers) >= limit:
             raise WsRefusal(CLOSE_TRY_AGAIN, f"channel {self.name!r} has its {limit} subscribers (limit EMOFACE_MAX_SUBSCRIBERS)")
-        for message in self.join_state():
+        if sub.arkit and self.blendshapes is None:
+            from server.blendshapes import BlendshapeStream
+
+            self.blendshapes = BlendshapeStream(self.join_state())
+        for message in self.join_state(sub.arkit):
             sub.queue.append(message)
         self.subscribers.add(sub)
+        (self.arkit_subscribers if sub.arkit else self.fap_subscribers).add(sub)
         self.last_used = time.monotonic()
 
     def discard(self, sub: Subscriber) -> None:
         self.subscribers.discard(sub)
+        self.fap_subscribers.discard(sub)
+        self.arkit_subscribers.discard(sub)
+        if not self.arkit_subscribers:
+            self.blendshapes = None  # nobody to fit for
         self.last_used = time.monotonic()
 
-    def join_state(self) -> list[bytes]:
+    def join_state(self, arkit: bool = False) -> list[bytes]:
+        """What a joiner needs first: the hello, then the last intra frame message and those since
+        (``arkit``: the latest blendshapes message instead)."""
         if self._hello is None:
             return []
+        if arkit:
+            last = self.blendshapes.last if self.blendshapes is not None else None
+            return [self._hello] if last is None else [self._hello, last]
         return [self._hello, *self._since_intra]
 
     # ------------------------------------------------------------------ fan-out
     def deliver(self, message: bytes, hello: bool = False) -> None:
         """Hand one encoded message (the same object) to every local subscriber; keep the join state."""
+        framed = wire.ws_frame(message)  # the bytes on the wire, built once for every subscriber
         if wire.is_control(message):
             if hello:
                 self._hello = message
                 self._since_intra = []
+                if self.blendshapes is not None:
+                    self.blendshapes.feed(message)
             for sub in list(self.subscribers):
-                sub.offer_control(message)
+                sub.offer_control(message, framed)
             return
         if self._hello is None:
             return  # nothing a subscriber could decode before the stream's hello
@@ -286,8 +354,24 @@ class Channel:
         elif self._since_intra:
             if len(self._since_intra) < 4 * self.intra_interval + 4:
                 self._since_intra.append(message)
-        for sub in self.subscribers:
-            sub.offer(message)
+        for sub in self.fap_subscribers:
+            sub.offer(message, framed)
+        if self.blendshapes is not None:
+            self._deliver_blendshapes(message)
+
+    def _deliver_blendshapes(self, message: bytes) -> None:
+        """Fit the frame's blendshapes once (server/blendshapes.py) and offer them to the arkit subscribers."""
+        try:
+            shapes = self.blendshapes.feed(message)
+        except Exception:  # never let the bridge stop the FAP stream
+            log.exception("channel %s: blendshape fit failed", self.name)
+            return
+        if shapes is None:
+            return
+        self.hub.counters.blendshape_frames += 1
+        framed = wire.ws_frame(shapes)
+        for sub in list(self.arkit_subscribers):
+            sub.offer(shapes, framed)
 
     def publish(self, message: bytes, hello: bool = False) -> None:
         """Send a message of this channel: locally, and to the other processes (Redis)."""
@@ -352,6 +436,8 @@ class Channel:
         assert self.sources is not None
         values = {int(k[1:]) if isinstance(k, str) else int(k): float(v) for k, v in command["values"].items()}
         animator = self.sources.animator
+        if command.get("replace_relay"):
+            self.sources.relay = None  # the play replaces a producer's relayed frame at once
         animator.play(values, float(command["onset"]), float(command["apex"]), float(command["offset"]), hold=bool(command.get("hold", False)))
         if started is not None:
             behind = int((time.time() - started) * self.fps)
@@ -359,7 +445,7 @@ class Channel:
                 if animator.idle:
                     break
                 animator.step()
-        self.sources.playing = {k: v for k, v in command.items() if k != "values"}
+        self.sources.playing = {k: v for k, v in command.items() if k not in ("values", "replace_relay")}
         self.wake()
 
     def apply_relay(self, values: np.ndarray, mask: np.ndarray | None) -> None:

@@ -78,4 +78,7 @@ class _HubCollector:
         yield CounterMetricFamily("emoface_frames_sent", "frame messages written to subscribers (one per subscriber per frame)", value=c.frames_sent)
         yield CounterMetricFamily("emoface_bytes_sent", "bytes of frame messages written to subscribers", value=c.bytes_sent)
         yield CounterMetricFamily("emoface_frames_dropped", "frames skipped for subscribers whose queue was full", value=c.frames_dropped)
+        yield CounterMetricFamily("emoface_messages_direct", "messages the channel wrote straight to a subscriber's socket", value=c.messages_direct)
+        yield CounterMetricFamily("emoface_messages_queued", "messages written by a subscriber's writer task (it was behind)", value=c.messages_queued)
+        yield CounterMetricFamily("emoface_blendshape_frames", "ARKit blendshape frames fitted (once per channel per frame, for ?format=arkit)", value=c.blendshape_frames)
         yield CounterMetricFamily("emoface_subscribers_closed_slow", "subscribers closed for staying behind too long", value=c.closed_slow)

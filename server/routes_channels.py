@@ -7,6 +7,7 @@ Message flow and close codes: .coord/server.md and the README's server section.
 from __future__ import annotations
 
 import asyncio
+import functools
 import json
 import re
 import time
@@ -16,7 +17,7 @@ import numpy as np
 from fastapi import APIRouter, Request, WebSocket
 from pydantic import BaseModel, Field, model_validator
 
-from server import security, wire
+from server import direct, security, wire
 from server.channels import Subscriber
 from server.errors import (
     CLOSE_INVALID_DATA,
@@ -34,6 +35,7 @@ router = APIRouter()
 
 CHANNEL_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]{0,63}$")
 CHANNEL_ACCEPTED = "1-64 characters of A-Z a-z 0-9 _ . - starting with a letter or digit"
+STREAM_FORMATS = ("fap", "arkit")
 
 
 def _service(obj):
@@ -154,6 +156,8 @@ def _size_problem(data: bytes | str | None, limit: int) -> str | None:
 async def stream(websocket: WebSocket, channel: str):
     """Subscribe: the protocol's hello, the join state (last intra frame and since), then live frames.
 
+    ``?format=arkit``: ``blendshapes`` control messages (52 ARKit coefficients per frame,
+    server/blendshapes.py) instead of FAP frame messages; the other control messages alike.
     Client -> server messages (optional): ``resync`` (send the join state again). Anything else
     gets an ``error`` message; undecodable data closes with 1007, text with 1003.
     """
@@ -164,6 +168,9 @@ async def stream(websocket: WebSocket, channel: str):
         problem = _check_name(channel)
         if problem:
             raise WsRefusal(CLOSE_POLICY, problem)
+        fmt = websocket.query_params.get("format", "fap")
+        if fmt not in STREAM_FORMATS:
+            raise WsRefusal(CLOSE_POLICY, f"format={fmt[:20]!r} is not a stream format: use {' or '.join(STREAM_FORMATS)}")
         security.check_websocket(s, websocket, drive=False, channel=channel)
         ch = hub.channel(channel)
     except WsRefusal as r:
@@ -174,10 +181,21 @@ async def stream(websocket: WebSocket, channel: str):
     async def _close(code: int, reason: str) -> None:
         await websocket.close(code, reason)
 
-    # the raw ASGI send of the accepted socket (starlette keeps it as _send): the per-frame path skips
-    # starlette's state checks, which the accept above has already passed
-    raw = getattr(websocket, "_send", None)
-    sub = Subscriber(raw or websocket.send_bytes, _close, queue_frames=s.queue_frames, max_lag=s.max_lag_seconds, counters=hub.counters, name=channel, asgi=raw is not None)
+    # uvicorn's own ASGI send of this connection (server.direct.CaptureSend keeps it in the scope; else
+    # starlette's): the writer task skips starlette's state checks, which the accept above has passed.
+    # With it, the channel writes frames straight to the transport while the subscriber keeps up.
+    raw = websocket.scope.get(direct.SCOPE_KEY) or getattr(websocket, "_send", None)
+    sub = Subscriber(
+        raw or websocket.send_bytes,
+        _close,
+        queue_frames=s.queue_frames,
+        max_lag=s.max_lag_seconds,
+        counters=hub.counters,
+        name=channel,
+        asgi=raw is not None,
+        direct=direct.writer_for(websocket.scope.get(direct.SCOPE_KEY)) if s.direct_writes else None,
+        arkit=fmt == "arkit",
+    )
     try:
         ch.add(sub)
     except WsRefusal as r:
@@ -230,8 +248,8 @@ def _subscriber_message(ch, sub: Subscriber, data: bytes):
     except ProtocolError as exc:
         return (CLOSE_INVALID_DATA, f"undecodable control message: {exc}")
     if isinstance(msg, Resync):
-        for m in ch.join_state():
-            sub.offer(m) if wire.is_frame(m) else sub.offer_control(m)
+        for m in ch.join_state(sub.arkit):
+            sub.offer(m) if wire.is_frame(m) or wire.is_blendshapes(m) else sub.offer_control(m)
         return None
     return wire.control("error", code="unsupported", message=f"a subscriber may send 'resync'; {msg.TYPE!r} is not accepted on /stream")
 
@@ -239,15 +257,32 @@ def _subscriber_message(ch, sub: Subscriber, data: bytes):
 # ---------------------------------------------------------------- publish
 
 
-class _Producer:
-    """State of one /publish connection: the decoder for relayed protocol frames, the analysis neutral."""
+RENDER_MODES = ("faps", "profile")
+#: seconds to blend into a re-synthesised profile (or back to neutral) when the recognised expression changes
+RENDER_BLEND = 0.3
 
-    def __init__(self, service, ch) -> None:
+
+class _Producer:
+    """State of one /publish connection: the decoder for relayed protocol frames, the analysis neutral,
+    how analysed points are shown (``render``) and what the channel was last made to play for them."""
+
+    def __init__(self, service, ch, render: str = "faps") -> None:
         self.service = service
         self.ch = ch
         self.decoder = None
         self.neutral: dict | None = None
         self.fps = service.settings.fps
+        self.render = render
+        self.rendered: str | None = None  #: profile label (or "neutral") the channel plays for this producer
+
+
+@functools.cache
+def _profiles_by_label() -> dict:
+    """The analysis' profiles (Table 5) by the label the analysis reports (``"fear P(3)"``)."""
+    from profiles.analysis import default_profiles
+    from profiles.beliefs import profile_label
+
+    return {profile_label(p): p for p in default_profiles()}
 
 
 def _values_of(obj: Any) -> tuple[dict[str, float], str | None]:
@@ -293,10 +328,15 @@ async def _producer_json(p: _Producer, obj: Any) -> bytes | tuple[int, str] | No
 
 
 async def _producer_points(p: _Producer, obj: dict) -> bytes | None:
-    """Feature points: analysed (Sec. 5); beliefs go to subscribers, estimated FAPs drive the channel."""
+    """Feature points: analysed (Sec. 5); beliefs go to subscribers, and the channel shows either the
+    estimated FAPs (``render: "faps"``, the default) or, Figure 1's second path, the recognised
+    profile re-synthesised through the channel's Animator (``render: "profile"``)."""
     from profiles.analysis import analyze
     from profiles.track import Track
 
+    render = obj.get("render", p.render)
+    if render not in RENDER_MODES:
+        return wire.control("error", code="bad_render", message=f"'render' must be one of {', '.join(RENDER_MODES)}, got {str(render)[:40]!r}")
     if "neutral" in obj:
         p.neutral = obj["neutral"]
     if p.neutral is None:
@@ -315,10 +355,54 @@ async def _producer_points(p: _Producer, obj: dict) -> bytes | None:
     hub = p.service.hub
     message = wire.control("beliefs", emotions=beliefs, frame=p.ch.last_index, profiles=profiles_b, best=last.get("emotion"))
     await hub.backend.command(p.ch, {"kind": "control", "message": message})
+    if render == "profile":
+        reply = await _render_profile(p, last, beliefs)
+        if reply is not None:
+            return reply
     values = {k: float(v) for k, v in last.get("faps", {}).items() if v is not None and np.isfinite(v)}
     if values:
         await hub.backend.command(p.ch, {"kind": "relay", "values": values})
     return None
+
+
+async def _render_profile(p: _Producer, last: dict, beliefs: dict[str, float]) -> bytes | None:
+    """Re-synthesise what the analysis recognised (Figure 1: "should the results of the analysis
+    coincide with the system's knowledge ... the expression can be rendered using predefined FAP
+    alteration tables"): play the best profile's range centres (``profiles.values.fap_values``)
+    through the channel's Animator, held, blending from what it shows; a neutral reading blends back
+    to neutral. A new play is sent only when the recognised profile changes. A frame that matched no
+    profile (``matched`` false) falls back to the estimated FAPs (None is returned). The producer is
+    told what the channel now shows: ``stats {"event": "render", "render": "profile", "profile", "emotion"}``."""
+    from profiles.values import fap_values
+
+    label = last.get("profile")
+    emotion = last.get("emotion")
+    if not last.get("matched", True) or label is None:
+        return None
+    if emotion == "neutral" or label == "neutral":
+        label, values = "neutral", {}
+    else:
+        prof = _profiles_by_label().get(label)
+        if prof is None:  # a label of profiles this server does not hold (never with the default set)
+            return None
+        values = {f"F{j}": float(v) for j, v in fap_values(prof).items()}
+    if label != p.rendered:
+        p.rendered = label
+        play = {
+            "emotion": emotion,
+            "profile": label,
+            "method": "recognised",
+            "belief": round(float(beliefs.get(emotion, 0.0)), 4),
+            "onset": RENDER_BLEND,
+            "apex": 0.0 if label == "neutral" else 1.0,
+            "offset": 0.0 if label == "neutral" else RENDER_BLEND,
+            "hold": label != "neutral",
+            "values": values,
+            "started": time.time(),
+            "replace_relay": True,
+        }
+        await p.service.hub.backend.command(p.ch, {"kind": "play", "play": play})
+    return wire.control("stats", values={"event": "render", "render": "profile", "profile": label, "emotion": str(emotion)})
 
 
 @router.websocket("/publish/{channel}")
@@ -341,8 +425,12 @@ async def publish(websocket: WebSocket, channel: str):
     except WsRefusal as r:
         await _refuse(websocket, r.code, r.reason, service.metrics)
         return
+    render = websocket.query_params.get("render", "faps")
+    if render not in RENDER_MODES:
+        await _refuse(websocket, CLOSE_POLICY, f"render={render[:20]!r}: use {' or '.join(RENDER_MODES)}", service.metrics)
+        return
     await websocket.accept()
-    p = _Producer(service, ch)
+    p = _Producer(service, ch, render)
     close: tuple[int, str] = (CLOSE_NORMAL, "")
     await websocket.send_bytes(wire.control("stats", values={"event": "ready", "channel": channel, "fps": ch.fps, "instance": service.instance}))
     while True:

@@ -51,6 +51,7 @@ class Settings(BaseSettings):
     rate_burst: int = Field(100, ge=1, description="burst of HTTP requests per client address above the sustained rate")
     queue_frames: int = Field(50, ge=2, le=10000, description="per-subscriber queue, frames; full: the subscriber skips to the next intra frame")
     max_lag_seconds: float = Field(10.0, gt=0, description="a subscriber still skipping after this long is closed (1008, 'too slow')")
+    direct_writes: bool = Field(True, description="write frames straight to a subscriber's socket while it keeps up (off: a writer task per subscriber writes every message)")
     channel_idle_timeout: float = Field(60.0, gt=0, description="a channel with no subscriber and nothing to play is removed after this long")
     redis_url: str | None = Field(None, description="redis://host:port/db: channels live in Redis, shared by every process with the same URL")
     lease_ttl: float = Field(3.0, gt=0.2, le=60, description="Redis driver lease, seconds: a channel whose driver dies moves to another process within it")

@@ -1,8 +1,10 @@
 """The few facts of the wire format (protocol/SPEC.md) the server needs without decoding.
 
 Every websocket message is binary; its first byte tells the kind: a msgpack map marker
-(0x80-0x8f, 0xde, 0xdf) is a control message, 0x00-0x7f a frame message whose header bit 14
-says whether it starts with an intra frame. The channel never decodes what it forwards.
+(0x80-0x8f, 0xde, 0xdf) is a control message, 0x00-0x7f a frame message whose header says
+whether it starts with an intra frame. The channel never decodes what it forwards. The frame
+header's layout belongs to the protocol package: these go through its helpers
+(``protocol.codec.is_frame_message``, ``is_intra_message``, ``frame_header``).
 """
 
 from __future__ import annotations
@@ -10,23 +12,42 @@ from __future__ import annotations
 import functools
 from typing import Any
 
+from protocol.codec import frame_header, is_frame_message, is_intra_message
+from protocol.messages import is_control as _is_control
 
-def is_frame(message: bytes) -> bool:
-    return len(message) >= 2 and message[0] < 0x80
-
-
-def is_intra(message: bytes) -> bool:
-    """A frame message starting with an intra frame (bit 14 of the 2-byte header)."""
-    return len(message) >= 2 and message[0] < 0x80 and bool(message[0] & 0x40)
+is_frame = is_frame_message  #: a frame message (first byte 0x00-0x7f)
+is_intra = is_intra_message  #: a frame message starting with an intra frame (a decoder can start there)
 
 
-def is_control(message: bytes) -> bool:
-    return len(message) >= 1 and (0x80 <= message[0] <= 0x8F or message[0] in (0xDE, 0xDF))
+is_control = _is_control  #: a control message (a msgpack map)
+
+
+#: how a ``blendshapes`` control message (server/blendshapes.py) starts: msgpack map of 3, "type": "blendshapes"
+BLENDSHAPES_PREFIX = b"\x83\xa4type\xabblendshapes"
+
+
+def is_blendshapes(message: bytes) -> bool:
+    """A ``{"type": "blendshapes", "frame": n, "w": <52 bytes>}`` message (each one stands alone, like an intra frame)."""
+    return message.startswith(BLENDSHAPES_PREFIX)
+
+
+def ws_frame(message: bytes) -> bytes:
+    """``message`` as one unmasked, unfragmented binary websocket frame (RFC 6455 sec. 5.2), the bytes on the wire.
+
+    A server's frames are not masked, so these bytes are the same for every subscriber: the channel
+    builds them once per message and writes the one object to every transport (server/direct.py).
+    """
+    n = len(message)
+    if n < 126:
+        return bytes((0x82, n)) + message
+    if n < 65536:
+        return bytes((0x82, 126)) + n.to_bytes(2, "big") + message
+    return bytes((0x82, 127)) + n.to_bytes(8, "big") + message
 
 
 def seq(message: bytes) -> int:
-    """The 14-bit sequence number of a frame message."""
-    return ((message[0] & 0x3F) << 8) | message[1]
+    """The sequence number of a frame message (modulo the protocol's ``SEQ_MOD``)."""
+    return frame_header(message).seq
 
 
 @functools.cache

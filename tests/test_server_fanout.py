@@ -93,8 +93,10 @@ def test_slow_subscriber_skips_to_intra_is_told_and_never_slows_others():
 
     fast_frames = [m for m in fast.got if wire.is_frame(m)]
     assert len(fast_frames) >= 100  # the fast one got everything at 100 fps
+    from protocol.codec import SEQ_MOD
+
     seqs = [wire.seq(m) for m in fast_frames]
-    assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
+    assert seqs == [(seqs[0] + i) % SEQ_MOD for i in range(len(seqs))]
     notices = [decode_message(m) for m in slow.got if wire.is_control(m)]
     lost = [n for n in notices if isinstance(n, Stats) and n.values.get("event") == "lost"]
     assert lost and lost[0].values["frames_lost"] > 10

@@ -1,0 +1,174 @@
+"""Direct writes (server/direct.py): frames go straight to a subscriber's transport while it keeps up,
+through its queue when it does not; on real uvicorn servers of both websocket implementations, and
+in-process with transports that can be paused."""
+
+from __future__ import annotations
+
+import asyncio
+
+import pytest
+
+from server import wire
+from server.channels import Hub, Subscriber
+from server.settings import Settings
+from server_harness import ServeProcess, connect, decode_all, messages
+
+
+def _metrics(srv) -> dict[str, float]:
+    text = srv.get("/metrics").text
+    return {line.split()[0]: float(line.split()[1]) for line in text.splitlines() if line and not line.startswith("#")}
+
+
+@pytest.mark.parametrize("ws", ["websockets-sansio", "wsproto"])
+def test_real_server_writes_frames_directly_and_every_subscriber_decodes_them(ws):
+    with ServeProcess(args=("--ws", ws)) as srv:
+        with connect(srv.ws_url + "/stream/d") as a, connect(srv.ws_url + "/stream/d") as b, connect(srv.ws_url + "/stream/d") as c:
+            head = [messages(x, seconds=0.2) for x in (a, b, c)]
+            r = srv.post("/channels/d/play", json={"word": "angry", "onset": 0.2, "apex": 0.4, "offset": 0.2})
+            assert r.status_code == 202
+            got = [h + messages(x, seconds=1.0) for h, x in zip(head, (a, b, c))]
+            m = _metrics(srv)
+    by_index = []  # frame index -> the message that carried it (one frame per message)
+    for g in got:
+        decoded, _, losses = decode_all(g)
+        assert decoded and not losses
+        frames = [x for x in g if wire.is_frame(x)]
+        assert len(frames) == len(decoded)
+        by_index.append({f.index: x for f, x in zip(decoded, frames)})
+    common = set(by_index[0]) & set(by_index[1]) & set(by_index[2])
+    assert len(common) > 15
+    assert all(by_index[0][i] == by_index[1][i] == by_index[2][i] for i in common)  # byte for byte
+    # the live frames went straight to the transports; only the join state went through the writer tasks
+    assert m["emoface_messages_direct_total"] >= 3 * 15
+    assert m["emoface_messages_queued_total"] <= 3 * 6
+    assert m["emoface_frames_dropped_total"] == 0
+
+
+def test_direct_writes_can_be_turned_off():
+    with ServeProcess(env={"EMOFACE_DIRECT_WRITES": "false"}) as srv:
+        with connect(srv.ws_url + "/stream/t") as a:
+            head = messages(a, seconds=0.2)
+            srv.post("/channels/t/play", json={"word": "sad", "onset": 0.2, "apex": 0.2, "offset": 0.2})
+            got = head + messages(a, seconds=0.8)
+            m = _metrics(srv)
+    decoded, _, losses = decode_all(got)
+    assert len(decoded) > 10 and not losses
+    assert m["emoface_messages_direct_total"] == 0 and m["emoface_messages_queued_total"] > 10
+
+
+# ---------------------------------------------------------------- in-process: a transport that can be paused
+
+
+class Wire:
+    """What one peer receives, in order: frames written directly and messages sent by the writer task."""
+
+    def __init__(self) -> None:
+        self.got: list[bytes] = []
+        self.framed: list[bytes] = []
+        self.paused = False  # the transport is over its high-water mark
+        self.gate = asyncio.Event()  # the writer task's send waits for the transport to drain
+        self.gate.set()
+        self.closed: tuple[int, str] | None = None
+
+    # DirectWriter's interface
+    def write(self, framed: bytes) -> bool:
+        if self.paused:
+            return False
+        self.framed.append(framed)
+        self.got.append(framed[2:])  # these messages are shorter than 126 bytes: a 2-byte frame header
+        return True
+
+    async def send(self, data: bytes) -> None:
+        await self.gate.wait()
+        self.got.append(data)
+
+    async def close(self, code: int, reason: str) -> None:
+        self.closed = (code, reason)
+
+    def pause(self) -> None:
+        self.paused = True
+        self.gate.clear()
+
+    def resume(self) -> None:
+        self.paused = False
+        self.gate.set()
+
+
+def _sub(hub, peer, **kw):
+    s = hub.settings
+    return Subscriber(peer.send, peer.close, queue_frames=kw.get("queue", s.queue_frames), max_lag=kw.get("lag", s.max_lag_seconds), counters=hub.counters, direct=peer)
+
+
+def test_same_framed_object_written_to_every_transport():
+    async def main():
+        hub = Hub(Settings(fps=50.0), "t")
+        await hub.start()
+        ch = hub.channel("c")
+        peers = [Wire() for _ in range(4)]
+        subs = [_sub(hub, p) for p in peers]
+        tasks = []
+        for sub in subs:
+            ch.add(sub)
+            tasks.append(asyncio.create_task(sub.run()))
+        ch.apply_play({"values": {"F3": 200.0, "F5": -60.0}, "onset": 0.2, "apex": 0.2, "offset": 0.2})
+        await asyncio.sleep(0.6)
+        await hub.shutdown()
+        await asyncio.gather(*tasks)
+        return hub, peers
+
+    hub, peers = asyncio.run(asyncio.wait_for(main(), 30))
+    first = peers[0].framed
+    assert len(first) > 15
+    for other in peers[1:]:
+        assert len(other.framed) == len(first) and all(a is b for a, b in zip(first, other.framed))
+    assert all(f[0] == 0x82 and f[1] == len(f) - 2 for f in first)  # FIN + binary, unmasked, exact length
+    decoded, _, losses = decode_all(peers[0].got)
+    assert len(decoded) > 15 and not losses
+    assert hub.counters.messages_direct >= 4 * 15
+
+
+def test_paused_transport_queues_in_order_skips_to_intra_and_returns_to_direct():
+    async def main():
+        hub = Hub(Settings(fps=100.0, intra_seconds=0.2, queue_frames=5, max_lag_seconds=30), "t")
+        await hub.start()
+        ch = hub.channel("c")
+        fast, slow = Wire(), Wire()
+        sf, ss = _sub(hub, fast), _sub(hub, slow)
+        for s in (sf, ss):
+            ch.add(s)
+        tasks = [asyncio.create_task(s.run()) for s in (sf, ss)]
+        ch.apply_play({"values": {"F3": 300.0}, "onset": 0.3, "apex": 2.0, "offset": 0.3})
+        await asyncio.sleep(0.25)
+        slow.pause()  # the peer stops reading: its transport is over the high-water mark
+        await asyncio.sleep(0.6)
+        peak = len(ss.queue)
+        slow.resume()
+        await asyncio.sleep(0.2)
+        direct_before = len(slow.framed)
+        await asyncio.sleep(0.3)
+        direct_after = len(slow.framed)
+        await hub.shutdown()
+        await asyncio.gather(*tasks)
+        return hub, fast, slow, peak, direct_before, direct_after
+
+    hub, fast, slow, peak, direct_before, direct_after = asyncio.run(asyncio.wait_for(main(), 30))
+    from protocol.codec import SEQ_MOD, Decoder, Frame, Loss
+    from protocol.messages import Stats, decode_message
+
+    assert peak <= 5  # bounded whatever the backlog
+    assert direct_after > direct_before + 10  # caught up: back on the direct path
+    fast_frames = [m for m in fast.got if wire.is_frame(m)]
+    seqs = [wire.seq(m) for m in fast_frames]
+    assert len(fast_frames) >= 100 and seqs == [(seqs[0] + i) % SEQ_MOD for i in range(len(seqs))]
+    lost = [n for n in (decode_message(m) for m in slow.got if wire.is_control(m)) if isinstance(n, Stats) and n.values.get("event") == "lost"]
+    assert lost and sum(n.values["frames_lost"] for n in lost) == hub.counters.frames_dropped
+    for i, m in enumerate(slow.got):  # a notice is followed by an intra frame
+        if wire.is_control(m) and isinstance(decode_message(m), Stats):
+            assert wire.is_intra(slow.got[i + 1])
+    slow_frames = [m for m in slow.got if wire.is_frame(m)]
+    assert len(slow_frames) + hub.counters.frames_dropped == len(fast_frames)
+    # queued and direct writes interleave in order: every frame the slow peer got decodes
+    dec = Decoder()
+    events = [e for m in slow.got for e in dec.receive(m)]
+    assert len([e for e in events if isinstance(e, Frame)]) == len(slow_frames)
+    assert any(isinstance(e, Loss) for e in events)
