@@ -33,12 +33,27 @@ subject's neutral face (Table 3: f_i = D_i - D_i,NEUTRAL):
   pipeline itself uses for that fit (its ``procrustes_landmark_basis``: points
   of the forehead, nose bridge, temples and jaw line that expressions barely
   move). The FAPU are then those of that mean face at the subject's own scale.
-  Individual proportions (a wide mouth, close-set eyes) read as expression,
-  so the result is flagged ``"confidence": "low"``.
+  The fit's residual on those stable points says how far this subject departs
+  from the mean face where expressions do not act; it bounds the error of the
+  estimated neutral face in every feature (:func:`neutral_free_params`: a
+  distance between two points is uncertain by sqrt(2) x residual; the bound is
+  twice that, in each FAP unit, e.g. about two eye openings for the eyelid
+  features, a third of a mouth width for f14 at a 3-pixel residual), and every
+  fuzzy class, the neutral class's included, widens by it
+  (:class:`profiles.membership.MembershipParams` ``neutral_error``). The
+  closed-world classes stay: a feature no profile's FAPs move must still lie
+  within that bound of the mean face. Individual proportions beyond the bound
+  (a very wide mouth, close-set eyes) still read as expression, so the result
+  is flagged ``"confidence": "low"``.
 
 MediaPipe's blendshape scores are kept as a second reading: converted to FAPs
 by the ARKit bridge (:mod:`profiles.arkit`), applied to the neutral face by the
-MPEG-4 forward model and analysed the same way (``"blendshape_analysis"``).
+MPEG-4 forward model and analysed the same way (``"blendshape_analysis"``),
+with the mid-brow points unobserved (ARKit has no mid-brow shape). It is
+reported beside the landmark reading, not merged into it: for smiles it
+disagrees with the paper's joy profiles on the eyes (MediaPipe scores the
+narrowed eyes of a smile, eyeSquint; the joy profiles, read in MPEG-4's
+eyelid direction, open them), see ``.coord/vision.md``.
 """
 
 from __future__ import annotations
@@ -255,18 +270,69 @@ def similarity_fit(source: np.ndarray, target: np.ndarray, weights: np.ndarray |
     return s, R, t
 
 
-def mean_neutral(landmarks: np.ndarray, model: str | None = None) -> np.ndarray:
-    """The canonical face carried onto a detected face by the similarity fit on the stable points.
+@dataclass(frozen=True)
+class CanonicalFit:
+    """The canonical face carried onto a detected face (:func:`fit_canonical`)."""
+
+    neutral: np.ndarray  #: (478, 3) the fitted canonical face, in the detection's units
+    residual: float  #: weighted RMS distance (detection units) between the fitted and the detected stable points
+    scale: float  #: the similarity's scale (detection units per canonical centimetre)
+
+
+def fit_canonical(landmarks: np.ndarray, model: str | None = None) -> CanonicalFit:
+    """The canonical face carried onto a detected face by the similarity fit on the stable points, with its residual.
 
     ``landmarks`` (478, 3) in the detection's units (x, y pixels with y down,
-    z in x's scale); returns (478, 3) in the same units.
+    z in x's scale). The residual measures how far this subject's own stable
+    points (forehead, nose bridge, temples, jaw line) lie from the mean face's:
+    the neutral-free mode's noise floor (:func:`neutral_free_params`).
     """
     face = canonical_face(None if model is None else str(model))
     # canonical: y up, z towards the viewer; detection: y down, z away from the viewer (a proper rotation apart)
     src = face.vertices * np.array([1.0, -1.0, -1.0])
     lm = np.asarray(landmarks, dtype=float)
     s, R, t = similarity_fit(src[face.basis], lm[face.basis], face.weights)
-    return (s * (R @ src.T)).T + t
+    fitted = (s * (R @ src.T)).T + t
+    err = np.linalg.norm(fitted[face.basis] - lm[face.basis], axis=1)
+    residual = float(np.sqrt(np.average(err**2, weights=face.weights)))
+    return CanonicalFit(fitted, residual, s)
+
+
+def mean_neutral(landmarks: np.ndarray, model: str | None = None) -> np.ndarray:
+    """The canonical face carried onto a detected face (:func:`fit_canonical`'s ``neutral``), (478, 3)."""
+    return fit_canonical(landmarks, model).neutral
+
+
+#: The neutral-free mode's error bound covers this many uncertainties of a distance (2, like the supports of
+#: the fuzzy classes, which reach two standard deviations of Table 5's ranges; profiles.membership).
+NEUTRAL_FREE_SIGMAS = 2.0
+
+
+def neutral_free_params(track, residual: float):
+    """Membership parameters for a track whose neutral face is the fitted canonical face (Sec. 5, Table 3).
+
+    Table 3 compares each distance D_i with the subject's own D_i,NEUTRAL. In
+    the neutral-free mode D_i,NEUTRAL comes from the mean face, which fits this
+    subject's stable points to within ``residual`` (weighted RMS, track units).
+    Each point of a distance is then uncertain by about ``residual``, the
+    distance by ``sqrt(2) * residual``; in FAP units, for the unit of each
+    feature, the bound is ``NEUTRAL_FREE_SIGMAS * sqrt(2) * residual / FAPU[unit]``.
+    It is passed as :class:`profiles.membership.MembershipParams`'s
+    ``neutral_error``: every fuzzy class, the neutral class's [0, 0] included,
+    widens by it on both sides (interval arithmetic on f = D - D_NEUTRAL), so a
+    face within the bound of the mean face reads neutral and an expression
+    counts as far as it reaches beyond the bound. The eye openings (IRISD, the
+    smallest unit) get a bound of about two eye openings at a few pixels of
+    residual: the neutral-free mode cannot read the eyelids, and says so by
+    this number. Every other rule of the analysis (closed-world classes, the
+    noise margin, eqs. 8-11) is unchanged.
+    """
+    from profiles.membership import UNITS, MembershipParams
+
+    r = float(residual)
+    if not (np.isfinite(r) and r >= 0):
+        raise VisionError(f"the canonical fit's residual must be a finite distance >= 0, got {residual!r}")
+    return MembershipParams(neutral_error={u: float(NEUTRAL_FREE_SIGMAS * np.sqrt(2.0) * r / track.fapu[u]) for u in UNITS})
 
 
 # --------------------------------------------------------------------------- detection
@@ -383,7 +449,7 @@ def _track(neutral: np.ndarray, frames: np.ndarray, fps: float, frame_numbers: S
 def _blendshape_track(neutral: np.ndarray, scores: np.ndarray, fps: float, frame_numbers: Sequence[int]):
     """Track of the neutral face moved by the FAPs MediaPipe's blendshape scores stand for (the ARKit bridge)."""
     from profiles.adapters import MEDIAPIPE_IRIS_TO_FDP, fdp_from_landmarks
-    from profiles.arkit import blendshapes_to_faps
+    from profiles.arkit import blendshapes_to_faps, interpolated_points
     from profiles.track import Track
     from protocol.point_motion import displacements
 
@@ -391,8 +457,12 @@ def _blendshape_track(neutral: np.ndarray, scores: np.ndarray, fps: float, frame
     base = Track.from_arrays(points, neutral_fp, neutral_fp[None], fps=fps)
     faps = blendshapes_to_faps(np.atleast_2d(scores), strict=False)
     d = displacements(list(points), base.fapu, faps, mask=faps != 0, dim=neutral_fp.shape[1])
-    return Track.from_arrays(points, neutral_fp, neutral_fp[None] + d, fps=fps, frame_numbers=list(frame_numbers),
-                             notes=("feature points moved by the FAPs of MediaPipe's blendshape scores (ARKit bridge)",))
+    frames = neutral_fp[None] + d
+    hidden = [k for k, p in enumerate(points) if p in interpolated_points()]
+    frames[:, hidden] = np.nan  # ARKit has no mid-brow shape: the bridge's mid brow is an interpolation, not a reading
+    return Track.from_arrays(points, neutral_fp, frames, fps=fps, frame_numbers=list(frame_numbers),
+                             notes=("feature points moved by the FAPs of MediaPipe's blendshape scores (ARKit bridge); "
+                                    "the mid-brow points, which no ARKit shape moves on its own, are unobserved",))
 
 
 def _brief(result, i: int) -> dict:
@@ -409,16 +479,28 @@ def analyze_detections(
     mode: str,
     notes: Sequence[str] = (),
     intermediate: bool = False,
+    fit_residual: float | None = None,
 ) -> dict:
-    """Analyse detected faces against a neutral face (a detection or (478, 3) landmarks). The JSON of the vision CLI."""
+    """Analyse detected faces against a neutral face (a detection or (478, 3) landmarks). The JSON of the vision CLI.
+
+    ``fit_residual`` (neutral-free mode): the canonical fit's residual, which
+    bounds the landmark reading's neutral error (:func:`neutral_free_params`);
+    the JSON then carries ``"neutral_error"`` ({unit: FAP units}) and ``"fit_residual"``.
+    """
     from profiles.analysis import analyze
 
     neutral_lm = neutral.landmarks if isinstance(neutral, Detection) else np.asarray(neutral, dtype=float)
     numbers = list(range(len(detections))) if frame_numbers is None else list(frame_numbers)
     frames = np.stack([d.landmarks for d in detections])
     track = _track(neutral_lm, frames, fps, numbers, notes)
-    result = analyze(track, intermediate=intermediate)
+    params = neutral_free_params(track, fit_residual) if fit_residual is not None else None
+    result = analyze(track, intermediate=intermediate, params=params)
     out = result.to_json()
+    if params is not None:
+        from profiles.membership import UNITS
+
+        out["fit_residual"] = round(float(fit_residual), 3)
+        out["neutral_error"] = {u: round(params.neutral_error_for(u), 1) for u in UNITS}
     scores = np.stack([d.blendshapes for d in detections])
     bs_result = analyze(_blendshape_track(neutral_lm, scores, fps, numbers), intermediate=intermediate)
     out["mode"] = mode
@@ -464,12 +546,13 @@ def analyze_image(
                 raise NoFaceError("no face found in the neutral image")
             return analyze_detections(neutral, [found], mode="neutral-image", intermediate=intermediate,
                                       notes=("neutral face: the given neutral photograph",))
-        face_model = str(det.model)
-        neutral_lm = mean_neutral(found.landmarks, face_model)
+        fit = fit_canonical(found.landmarks, str(det.model))
         return analyze_detections(
-            neutral_lm, [found], mode="mean-neutral", intermediate=intermediate,
+            fit.neutral, [found], mode="mean-neutral", intermediate=intermediate, fit_residual=fit.residual,
             notes=("neutral-free mode: the neutral face is MediaPipe's canonical (mean) face fitted to the subject's "
-                   "stable points; individual proportions read as expression, so confidence is low",),
+                   f"stable points (residual {fit.residual:.2f} px); every fuzzy class widens by twice that residual's "
+                   "uncertainty of a distance, in each FAP unit (neutral_error); individual proportions beyond it still "
+                   "read as expression, so confidence is low",),
         )
     finally:
         if own:

@@ -43,6 +43,11 @@ documented ways:
 in eq. 11 and wins ties, so a neutral face comes out as neutral, not as the
 emotion whose profile happens to be widest.
 
+**An estimated neutral face.** With ``MembershipParams(neutral_error=E)``
+every class's core, the neutral class's included, widens to [lo - E, hi + E]
+(:mod:`profiles.membership`); :attr:`ProfileSet.lo`/:attr:`ProfileSet.hi`
+hold the widened cores, the margins are those of the unwidened ranges.
+
 :func:`batch_beliefs` is the vectorised path (frames x profiles x features,
 float32, in cache-sized chunks); :func:`frame_beliefs` computes the same
 numbers literally, one frame, one profile, one class at a time.
@@ -177,6 +182,9 @@ def compile_profiles(
     cls = np.vstack([cls, model.available])
     moved = np.vstack([moved, np.zeros(15, dtype=bool)])
     m = margin_of(np.nan_to_num(lo), np.nan_to_num(hi), noise, params.rel_margin)
+    err = np.array([params.neutral_error_for(f.unit) for f in FEATURES])
+    if np.any(err > 0):  # an estimated neutral face: every core, the neutral class's too, widens by its error
+        lo, hi = lo - err, hi + err
     emotions = tuple(order_keys) + (NEUTRAL,)
     counts = [emo.count(e) for e in order_keys] + [1]
     starts = np.concatenate([[0], np.cumsum(counts)])

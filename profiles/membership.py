@@ -25,6 +25,18 @@ a margin on either side::
   is 1/32 of the reference distance (~0.3 mm on a 1 cm eye opening, ~1 px on a
   30 px eye separation); raise it for noisy trackers (``noise={"IRISD": 100}``).
 
+**An uncertain neutral face** (``neutral_error``, default 0). Table 3's
+features are differences from the subject's own neutral face, f = D - D_NEUTRAL.
+Where the track's neutral face is only an estimate of it (the vision extra's
+neutral-free mode uses a mean face fitted to the subject), each feature carries
+the estimate's error e, |e| <= E, and an observation fits a class [lo, hi] if
+it lies in [lo - E, hi + E] (interval arithmetic on f_observed = f_true + e).
+So ``neutral_error`` (FAP units, one number or per unit like ``noise``) widens
+the core of every class by E on both sides, the neutral class [0, 0] included:
+a face whose features all lie within E of the mean face is neutral (the neutral
+class wins ties), and an expression counts only as far as it reaches beyond E.
+The margin (the fuzzy slope) is still computed from the unwidened range.
+
 Relevance (eq. 10) with singleton fuzzification is then the membership of the
 observed value itself: ``max{g ∩ A}`` where g is the singleton at x equals
 ``mu_A(x)``.
@@ -42,28 +54,47 @@ UNITS = ("IRISD", "ES", "ENS", "MNS", "MW")
 
 @dataclass(frozen=True)
 class MembershipParams:
-    """The trapezoid's margin: ``max(rel_margin * length, noise[unit])`` (see the module docstring)."""
+    """The trapezoid's margin ``max(rel_margin * length, noise[unit])`` and the core widening ``neutral_error[unit]`` (see the module docstring)."""
 
     rel_margin: float = 0.5
     noise: float | Mapping[str, float] = 32.0
+    neutral_error: float | Mapping[str, float] = 0.0
     _per_unit: Mapping[str, float] = field(init=False, repr=False, compare=False, default=None)  # type: ignore[assignment]
+    _error_per_unit: Mapping[str, float] = field(init=False, repr=False, compare=False, default=None)  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.rel_margin) and self.rel_margin >= 0):
             raise ValueError(f"rel_margin must be >= 0, got {self.rel_margin!r}")
-        if isinstance(self.noise, Mapping):
-            bad = set(self.noise) - set(UNITS)
-            if bad:
-                raise ValueError(f"noise units {sorted(bad)} unknown: use {', '.join(UNITS)}")
-            per = {u: float(self.noise.get(u, 32.0)) for u in UNITS}
-        else:
-            per = {u: float(self.noise) for u in UNITS}
+        per = _per_unit("noise", self.noise, 32.0)
         if any(not (np.isfinite(v) and v > 0) for v in per.values()):
             raise ValueError(f"noise must be > 0 in every unit, got {per}")
+        err = _per_unit("neutral_error", self.neutral_error, 0.0)
+        if any(not (np.isfinite(v) and v >= 0) for v in err.values()):
+            raise ValueError(f"neutral_error must be >= 0 in every unit, got {err}")
         object.__setattr__(self, "_per_unit", per)
+        object.__setattr__(self, "_error_per_unit", err)
 
     def noise_for(self, unit: str) -> float:
         return self._per_unit[unit]
+
+    def neutral_error_for(self, unit: str) -> float:
+        """How far (FAP units) the track's neutral face may be from the subject's own in ``unit``; 0 by default."""
+        return self._error_per_unit[unit]
+
+
+def _per_unit(name: str, value: float | Mapping[str, float], default: float) -> dict[str, float]:
+    if isinstance(value, Mapping):
+        bad = set(value) - set(UNITS)
+        if bad:
+            raise ValueError(f"{name} units {sorted(bad)} unknown: use {', '.join(UNITS)}")
+        try:
+            return {u: float(value.get(u, default)) for u in UNITS}
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} must map units to numbers, got {dict(value)!r}") from None
+    try:
+        return {u: float(value) for u in UNITS}
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number or a mapping of units to numbers, got {value!r}") from None
 
 
 def margin(lo, hi, noise, rel_margin: float = 0.5):

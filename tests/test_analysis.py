@@ -177,3 +177,36 @@ def test_learned_profiles_keep_a_distinct_label():
     assert "joy P(0)" in r.profile_labels and "joy P(0) [learned: mine]" in r.profile_labels
     with pytest.raises(ValueError, match="neutral"):
         analyze(track(NEUTRAL2, [NEUTRAL2]), profiles=[Profile("neutral", 0, {3: Range(0, 1)}, origin="x")])
+
+
+def test_an_estimated_neutral_widens_every_class_by_its_error():
+    """MembershipParams(neutral_error=E): f = D - D_NEUTRAL is known to +-E, so every core widens by E, neutral's too."""
+    model = FeatureModel(track(NEUTRAL2, [NEUTRAL2]))
+    profiles = archetypal_profiles()
+    plain = compile_profiles(model, profiles)
+    err = {"IRISD": 120.0, "ES": 40.0, "ENS": 40.0, "MNS": 60.0, "MW": 50.0}
+    wide = compile_profiles(model, profiles, MembershipParams(neutral_error=err))
+    from profiles.features import FEATURES
+
+    e = np.array([err[f.unit] for f in FEATURES])
+    assert np.allclose(wide.lo, plain.lo - e) and np.allclose(wide.hi, plain.hi + e)
+    assert np.allclose(wide.margin, plain.margin), "the fuzzy slopes are those of the unwidened ranges"
+    # a face off the neutral by less than the error in every feature is neutral with belief 1; joy still reads joy
+    rng = np.random.default_rng(5)
+    F = rng.uniform(-0.9, 0.9, (20, 15)) * e
+    b = batch_beliefs(F, wide)
+    assert b.decisions() == [NEUTRAL] * 20 and np.allclose(b.emotion[:, -1], 1.0)
+    assert batch_beliefs(F, plain).emotion[:, -1].max() < 1.0
+    joy = model.centre_features(archetypal_profile("joy", 0))
+    assert batch_beliefs(joy[None], wide).decisions() == ["joy"]
+    for i in range(5):  # the widened classes are the literal equations' too
+        pb, eb, d = frame_beliefs(F[i], wide)
+        assert np.allclose([pb[lab] for lab in wide.labels], b.profile[i], atol=2e-5)
+    # analyze() takes it through params; the default (0) changes nothing
+    r = analyze(track(NEUTRAL2, [face(NEUTRAL2, p) for p in profiles]), params=MembershipParams(neutral_error=err))
+    assert r.decisions == [p.emotion for p in profiles]
+    assert MembershipParams().neutral_error_for("MW") == 0.0
+    with pytest.raises(ValueError, match="neutral_error"):
+        MembershipParams(neutral_error=-1)
+    with pytest.raises(ValueError, match="neutral_error units"):
+        MembershipParams(neutral_error={"mm": 3})

@@ -102,13 +102,69 @@ def test_non_images_are_refused_clearly(tmp_path):
 
 
 @needs_analysis
-@pytest.mark.xfail(strict=True, reason="neutral-free mode: the open-mouth smile (f4, f11) and the canonical face's brow spacing (f1, f2, f15) fall outside every joy profile's feature ranges in the analysis; see .coord/vision.md")
-def test_astronaut_is_joy_in_the_neutral_free_mode(detector, astronaut):
-    out = vision.analyze_image(astronaut, detector=detector)
+@pytest.mark.parametrize("mirrored", [False, True], ids=["photo", "mirror"])
+def test_astronaut_is_joy_in_the_neutral_free_mode(detector, astronaut, mirrored):
+    image = np.ascontiguousarray(astronaut[:, ::-1]) if mirrored else astronaut
+    out = vision.analyze_image(image, detector=detector)
     assert out["mode"] == "mean-neutral" and out["confidence"] == "low"
+    frame = out["frames"][0]
+    assert frame["emotion"] == "joy", frame["beliefs"]
+    beliefs = frame["beliefs"]
+    assert beliefs["joy"] > 0.5 and all(b < beliefs["joy"] for e, b in beliefs.items() if e != "joy"), beliefs
+    assert frame["profile"].startswith("joy P(")
+    assert frame["blendshapes"]["mouthSmileLeft"] > 0.5
+    # the neutral error bound comes from the canonical fit's residual, per FAP unit, largest for the smallest unit
+    assert 0 < out["fit_residual"] < 0.05 * 512
+    err = out["neutral_error"]
+    assert set(err) == {"IRISD", "ES", "ENS", "MNS", "MW"} and err["IRISD"] == max(err.values())
+    assert "blendshape_analysis" in out and out["blendshape_analysis"]["frames"][0]["frame"] == 0
+
+
+def _placed_canonical() -> np.ndarray:
+    """MediaPipe's canonical face as a detection would give it: 20 px per cm, y down, centred in a 512 px image."""
+    return vision.canonical_face().vertices * np.array([20.0, -20.0, -20.0]) + np.array([256.0, 256.0, 0.0])
+
+
+@needs_analysis
+@pytest.mark.parametrize("seed", range(4))
+def test_neutral_free_mode_reads_faces_near_the_mean_face_as_neutral_and_a_wide_smile_as_joy(seed):
+    """Faces that depart from the mean face by about their own fit residual are neutral; a 30 % wider mouth is joy."""
+    rng = np.random.default_rng(seed)
+    face = _placed_canonical() + rng.normal(0.0, 2.0, (478, 3))  # individual proportions: 2 px per coordinate
+    fit = vision.fit_canonical(face)
+    assert fit.residual > 1.0
+    detection = vision.Detection(face, np.zeros(52), None, (512, 512))
+    out = vision.analyze_detections(fit.neutral, [detection], mode="mean-neutral", fit_residual=fit.residual)
+    assert out["frames"][0]["emotion"] == "neutral" and out["frames"][0]["beliefs"]["neutral"] == 1.0, out["frames"][0]["beliefs"]
+    # without the residual's error bound nothing fits such a face, not even neutral (every class at 1/32 of a unit)
+    strict = vision.analyze_detections(fit.neutral, [detection], mode="mean-neutral")
+    assert not strict["frames"][0]["matched"] and strict["frames"][0]["beliefs"]["neutral"] == 0.0
+    smile = face.copy()
+    width = smile[291, 0] - smile[61, 0]  # the mouth corners (8.3 and 8.4 of the adapter), with the lip corners beside
+    for index, side in ((291, 1), (308, 1), (61, -1), (78, -1)):
+        smile[index] += (side * 0.15 * width, -0.075 * width, 0.0)
+    fit = vision.fit_canonical(smile)
+    out = vision.analyze_detections(fit.neutral, [vision.Detection(smile, np.zeros(52), None, (512, 512))],
+                                    mode="mean-neutral", fit_residual=fit.residual)
     assert out["frames"][0]["emotion"] == "joy", out["frames"][0]["beliefs"]
-    assert out["frames"][0]["blendshapes"]["mouthSmileLeft"] > 0.5
-    assert "blendshape_analysis" in out
+
+
+def test_the_neutral_error_bound_is_twice_the_distance_uncertainty_in_each_unit():
+    from profiles.track import Track
+
+    points = {"3.5": [1, 0], "3.6": [-1, 0], "3.1": [1, 0.1], "3.3": [1, -0.1], "3.2": [-1, 0.1], "3.4": [-1, -0.1],
+              "9.15": [0, -1], "8.3": [0.5, -1.5], "8.4": [-0.5, -1.5], "2.2": [0, -1.4], "2.3": [0, -1.6],
+              "4.1": [0.3, 0.5], "4.2": [-0.3, 0.5], "3.8": [-0.3, 0], "3.11": [0.3, 0], "9.3": [0, -0.8]}
+    try:
+        track = Track.from_json({"neutral": points, "frames": [points], "fps": 25})
+    except ValueError as exc:  # pragma: no cover - depends on the FAPU points the track requires
+        pytest.skip(f"toy face not accepted: {exc}")
+    params = vision.neutral_free_params(track, 0.01)
+    for unit in ("IRISD", "ES", "ENS", "MNS", "MW"):
+        assert params.neutral_error_for(unit) == pytest.approx(2 * np.sqrt(2) * 0.01 / track.fapu[unit])
+    assert params.noise_for("MW") == 32.0
+    with pytest.raises(vision.VisionError, match="residual"):
+        vision.neutral_free_params(track, float("nan"))
 
 
 @needs_analysis
@@ -237,3 +293,4 @@ def test_post_image_analyses_the_astronaut(server, astronaut):
     body = r.json()
     assert body["confidence"] == "low" and body["mode"] == "mean-neutral"
     assert body["frames"][0]["blendshapes"]["mouthSmileLeft"] > 0.5 and set(body["frames"][0]["beliefs"]) >= {"joy", "neutral"}
+    assert body["frames"][0]["emotion"] == "joy" and body["neutral_error"]["IRISD"] > 0
