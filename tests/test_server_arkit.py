@@ -1,0 +1,144 @@
+"""On a real ``emoface serve``: ARKit blendshape frames for ``?format=arkit`` subscribers, and
+``render=profile`` on /publish (the recognised profile re-synthesised through the Animator)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from websockets.exceptions import ConnectionClosed
+
+from server import wire
+from server.blendshapes import read_blendshapes
+from server_harness import ServeProcess, connect, control_of, decode_all, messages
+
+
+@pytest.fixture(scope="module")
+def srv():
+    with ServeProcess(env={"EMOFACE_IDLE_FPS": "4"}) as s:
+        yield s
+
+
+def _metrics(srv) -> dict[str, float]:
+    text = srv.get("/metrics").text
+    return {line.split()[0]: float(line.split()[1]) for line in text.splitlines() if line and not line.startswith("#")}
+
+
+def test_arkit_subscribers_get_blendshapes_fitted_once_per_frame_to_what_fap_subscribers_see(srv):
+    from profiles.arkit import ARKIT_BLENDSHAPES, faps_to_blendshapes, quantize_weights
+
+    before = _metrics(srv).get("emoface_blendshape_frames_total", 0.0)
+    with connect(srv.ws_url + "/stream/ak?format=arkit") as a1, connect(srv.ws_url + "/stream/ak?format=arkit") as a2, connect(srv.ws_url + "/stream/ak") as f:
+        heads = [messages(x, seconds=0.3) for x in (a1, a2, f)]
+        r = srv.post("/channels/ak/play", json={"emotion": "joy", "onset": 0.3, "apex": 0.6, "offset": 0.3})
+        assert r.status_code == 202
+        got = [h + messages(x, seconds=1.6) for h, x in zip(heads, (a1, a2, f))]
+        after = _metrics(srv)["emoface_blendshape_frames_total"]
+        rest = messages(a1, seconds=0.3)  # what a1 was sent until the metrics were read (and a bit more)
+    arkit1, arkit2, fap = got
+    assert control_of(arkit1[0]).TYPE == "hello"
+    assert not any(wire.is_frame(m) for m in arkit1 + arkit2)  # no FAP frames for them
+    shapes1 = [read_blendshapes(m) for m in arkit1 if wire.is_blendshapes(m)]
+    shapes2 = {n: w for n, w in (read_blendshapes(m) for m in arkit2 if wire.is_blendshapes(m))}
+    assert len(shapes1) > 25
+    indices = [n for n, _ in shapes1]
+    assert indices == sorted(indices) and len(set(indices)) == len(indices)
+    # one fit per frame for the channel, not one per subscriber
+    assert after - before <= len(shapes1) + sum(1 for m in rest if wire.is_blendshapes(m))
+    # the very weights a FAP subscriber's decoded frame gives, quantised: round(255 w)
+    frames, _, losses = decode_all(fap)
+    assert not losses
+    by_index = {fr.index: fr.held for fr in frames}
+    common = [n for n, _ in shapes1 if n in by_index and n in shapes2]
+    assert len(common) > 20
+    for n, w in shapes1:
+        if n in common:
+            assert bytes(np.rint(w * 255).astype(np.uint8)) == quantize_weights(faps_to_blendshapes(by_index[n]))
+            assert np.array_equal(w, shapes2[n])
+    # at the apex the avatar shows the bridge's fit of joy P(0)'s range centres (within the FAP quantisation)
+    from profiles.tables import archetypal_profile
+    from profiles.values import fap_values
+
+    want = faps_to_blendshapes(fap_values(archetypal_profile("joy", 0)))
+    apex = min((w for _, w in shapes1), key=lambda w: np.abs(w - want).max())
+    assert np.abs(apex - want).max() < 0.05 and want.max() > 0.5
+    assert len(ARKIT_BLENDSHAPES) == len(apex) == 52
+    neutral = shapes1[0][1]
+    assert neutral.max() == 0.0  # before the play: the neutral face, all 52 at 0
+
+
+def test_arkit_joiner_gets_hello_and_the_latest_blendshapes_at_once(srv):
+    srv.post("/channels/ak2/play", json={"emotion": "surprise", "onset": 0.2, "apex": 3.0, "offset": 0.2})
+    with connect(srv.ws_url + "/stream/ak2?format=arkit") as first:
+        messages(first, seconds=0.5)
+        with connect(srv.ws_url + "/stream/ak2?format=arkit") as joiner:
+            head = messages(joiner, n=2, seconds=2)
+    assert control_of(head[0]).TYPE == "hello" and wire.is_blendshapes(head[1])
+    assert read_blendshapes(head[1])[1].max() > 0.2
+
+
+def test_bad_stream_format_is_refused_with_a_reason(srv):
+    with connect(srv.ws_url + "/stream/ak3?format=blend") as ws:
+        with pytest.raises(ConnectionClosed) as exc:
+            ws.recv(timeout=5)
+    assert exc.value.rcvd.code == 1008 and "fap or arkit" in exc.value.rcvd.reason
+
+
+def _points(emotion: str, index: int = 0):
+    from client.face_model import load_model
+    from profiles.tables import archetypal_profile
+
+    model = load_model()
+    v = np.zeros(68)
+    for j, r in archetypal_profile(emotion, index).ranges.items():
+        v[j - 1] = r.center
+    return model.feature_points(np.zeros(68)), model.feature_points(v)
+
+
+def test_render_profile_resynthesises_the_recognised_profile_through_the_animator(srv):
+    pytest.importorskip("profiles.analysis")
+    from profiles.tables import archetypal_profile
+    from profiles.values import fap_values
+
+    neutral, moved = _points("surprise")
+    with connect(srv.ws_url + "/stream/rs") as sub, connect(srv.ws_url + "/publish/rs?render=profile") as pub:
+        pub.recv(timeout=5)
+        head = messages(sub, seconds=0.3)
+        pub.send(json.dumps({"type": "points", "neutral": neutral, "points": moved}))
+        told = control_of(pub.recv(timeout=10))
+        got = head + messages(sub, seconds=1.2)
+        state = srv.get("/channels/rs").json()
+    assert told.TYPE == "stats" and told.values == {"event": "render", "render": "profile", "profile": "surprise P(0)", "emotion": "surprise"}
+    frames, controls, losses = decode_all(got)
+    assert not losses and any(c.TYPE == "beliefs" and c.best == "surprise" for c in controls)
+    # after the 0.3 s blend the channel holds the profile's range centres (quantised), not estimated FAPs
+    want = fap_values(archetypal_profile("surprise", 0))
+    held = frames[-1].held
+    for j, v in want.items():
+        assert abs(held[j - 1] - v) <= 1.0, (j, held[j - 1], v)
+    assert state["playing"]["method"] == "recognised" and state["playing"]["profile"] == "surprise P(0)" and state["playing"]["hold"]
+
+
+def test_render_faps_is_the_default_and_render_is_checked(srv):
+    pytest.importorskip("profiles.analysis")
+    neutral, moved = _points("anger", 1)
+    with connect(srv.ws_url + "/stream/rf") as sub, connect(srv.ws_url + "/publish/rf") as pub:
+        pub.recv(timeout=5)
+        head = messages(sub, seconds=0.3)
+        pub.send(json.dumps({"type": "points", "neutral": neutral, "points": moved}))
+        got = head + messages(sub, seconds=0.6)
+        pub.send(json.dumps({"type": "points", "points": moved, "render": "sketch"}))
+        bad = control_of(pub.recv(timeout=5))
+        pub.send(json.dumps({"type": "points", "points": moved, "render": "profile"}))  # per message
+        told = control_of(pub.recv(timeout=10))
+        state = srv.get("/channels/rf").json()
+    frames, _, _ = decode_all(got)
+    assert frames[-1].held.any()  # the estimated FAPs, relayed
+    assert bad.TYPE == "error" and bad.code == "bad_render" and "faps, profile" in bad.message
+    assert told.TYPE == "stats" and told.values["profile"].startswith("anger P(")
+    assert state["playing"]["method"] == "recognised"
+    with connect(srv.ws_url + "/publish/rf?render=sketch") as pub:
+        with pytest.raises(ConnectionClosed) as exc:
+            pub.recv(timeout=5)
+    assert exc.value.rcvd.code == 1008 and "faps or profile" in exc.value.rcvd.reason
