@@ -151,7 +151,11 @@ class Reader(asyncio.Protocol):
             self.delivered += 1
             if self.base is not None:
                 idx = self.base[0] + (seq - self.base[1]) % SEQ_MOD
-                self.lat.append(now - (st["epoch"] + idx / st["fps"]))
+                lat = now - (st["epoch"] + idx / st["fps"])
+                self.lat.append(lat)
+                first = st["first"]
+                if lat < first.get(idx, 1e9):
+                    first[idx] = lat
         elif st["measuring"] and b"lost" in bytes(buf[p : p + ln]):
             import msgpack
 
@@ -166,7 +170,7 @@ class Reader(asyncio.Protocol):
 async def client_main(args) -> None:
     """--client: connect N readers, print "ready", wait for "go EPOCH FPS" on stdin, measure, print JSON."""
     loop = asyncio.get_running_loop()
-    st = {"connected": 0, "measuring": False, "epoch": 0.0, "fps": 25.0}
+    st = {"connected": 0, "measuring": False, "epoch": 0.0, "fps": 25.0, "first": {}}
     readers = []
     path = args.path.encode()
     t0 = time.monotonic()
@@ -201,6 +205,7 @@ async def client_main(args) -> None:
         "lost_notified": sum(r.notices for r in readers),
         "keeping_up": sum(1 for r in readers if r.lost == 0 and r.delivered > 0),
         "hist": hist,
+        "first": st["first"],  # frame index -> the earliest receipt in this process (s after its due time)
         "client_cpu": cpu / float(seconds),
         "closed": sum(1 for r in readers if r.closed is not None),
     }
@@ -277,10 +282,21 @@ def _merge(parts: list[dict]) -> dict:
         for b, c in part["hist"].items():
             hist[int(b)] = hist.get(int(b), 0) + c
     out = {k: sum(part[k] for part in parts) for k in ("subscribers", "connected", "delivered", "lost", "lost_notified", "keeping_up", "closed")}
+    # each frame's first receipt by any subscriber: how late the server (or the machine) made the frame itself,
+    # before the fan-out to the other subscribers
+    first: dict[str, float] = {}
+    for part in parts:
+        for i, x in part["first"].items():
+            first[i] = min(first.get(i, 1e9), x)
+    fh: dict[int, int] = {}
+    for x in first.values():
+        fh[int(x * 10000)] = fh.get(int(x * 10000), 0) + 1
     out.update(
         p50_ms=round(_quantile(hist, 0.5), 1),
         p99_ms=round(_quantile(hist, 0.99), 1),
         max_ms=round((max(hist) + 1) / 10, 1) if hist else None,
+        first_p50_ms=round(_quantile(fh, 0.5), 1),
+        first_p99_ms=round(_quantile(fh, 0.99), 1),
         client_cpu=round(sum(part["client_cpu"] for part in parts), 3),
         client_cpu_max=round(max(part["client_cpu"] for part in parts), 3),
     )
@@ -420,13 +436,16 @@ def main() -> None:
         results.append(run_load(kind, args.subscribers, args.seconds, procs=args.client_procs))
     base = results[0]
     load_after = os.getloadavg()
-    cols = ("server", "subscribers", "delivered", "lost", "lost_notified", "keeping_up", "p50_ms", "p99_ms", "max_ms", "server_cpu", "client_cpu", "peak_rss_mb", "rss_per_idle_sub_kb", "frames_per_s", "frames_per_cpu_s")
+    cols = ("server", "subscribers", "delivered", "lost", "lost_notified", "keeping_up", "p50_ms", "p99_ms", "max_ms", "first_p50_ms", "first_p99_ms", "server_cpu", "client_cpu", "peak_rss_mb", "rss_per_idle_sub_kb", "frames_per_s", "frames_per_cpu_s")
     print(
         f"load: {args.subscribers} subscribers on one channel at 25 fps for {args.seconds:g} s (loopback, {os.cpu_count()} cores), "
         f"{args.client_procs} client processes; load average before {load_before[0]:.2f} {load_before[1]:.2f} {load_before[2]:.2f}, "
         f"after {load_after[0]:.2f} {load_after[1]:.2f} {load_after[2]:.2f}"
     )
-    print("  (server_cpu, client_cpu: cores used during the measurement; client_cpu is the sum over the client processes)")
+    print(
+        "  (latency: frame due time on the channel clock to receipt; first_*: each frame's earliest receipt by any subscriber;"
+        " server_cpu, client_cpu: cores used during the measurement, client_cpu summed over the client processes)"
+    )
     print("  ".join(f"{c:>12}" for c in cols))
     for r in results:
         print("  ".join(f"{str(r.get(c)):>12}" for c in cols))

@@ -8,6 +8,7 @@ set); on shutdown every subscriber gets the protocol's ``end`` message and a nor
 from __future__ import annotations
 
 import contextlib
+import gc
 import os
 import pathlib
 import socket
@@ -53,6 +54,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @contextlib.asynccontextmanager
     async def lifespan(app: FastAPI):
         await service.hub.start()
+        # what exists now (modules, tables, the app) lives as long as the process: keep it out of the
+        # cyclic collector's full passes, so a full collection under load scans only the live connections
+        # (a full pass over the start-up objects takes ~20 ms on this machine: a latency spike per pass)
+        gc.collect()
+        gc.freeze()
         try:
             yield
         finally:
