@@ -6,7 +6,7 @@ Streams: the Xface .fap files (anger, disgust, fear, joy; every FAP they carry) 
 synthesised animations of every Table 6 word (profiles.synthesis, 0.5 s onset, 1 s
 apex, 0.5 s offset at 25 fps). Columns, all in bits per frame unless named:
 
-- ours: our frame messages (2-byte header + range-coded body), 1 frame per message;
+- ours: our frame messages (1-byte header, + the LEB128 index on intra messages, + range-coded body), 1 frame per message;
 - ws1 / ws5: the same plus the RFC 6455 server-to-client websocket header (2 bytes for
   payloads < 126 bytes, 4 up to 65535) at 1 and at 5 frames per message;
 - ours5: our payload at 5 frames per message (the stream's hello says how many);
