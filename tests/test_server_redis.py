@@ -83,3 +83,24 @@ def test_kill_the_driver_and_the_channel_continues(redis):
         assert late and late[-1].held.any()  # beta resumed the animation (apex still playing), not neutral
         gap = max(b2 - a2 for a2, b2 in zip(idx, idx[1:]))
         assert gap < 25 * 3  # the channel went on within the lease ttl (plus a renewal period)
+
+
+def test_arkit_subscriber_on_the_process_that_does_not_drive(redis):
+    from server import wire
+    from server.blendshapes import read_blendshapes
+
+    a, b = _pair(redis)
+    with a, b:
+        with connect(a.ws_url + "/stream/bridged") as sa:
+            messages(sa, n=2)
+            assert _wait(lambda: a.get("/channels/bridged").json()["driving"])
+            with connect(b.ws_url + "/stream/bridged?format=arkit") as sb:
+                head = messages(sb, n=2)  # hello, then the blendshapes of the first intra frame beta sees
+                assert wire.is_blendshapes(head[1])
+                a.post("/channels/bridged/play", json={"emotion": "surprise", "onset": 0.2, "apex": 0.6, "offset": 0.2})
+                got = messages(sb, seconds=1.5)
+                fitted = [line for line in b.get("/metrics").text.splitlines() if line.startswith("emoface_blendshape_frames_total")]
+    assert control_of(head[0]).TYPE == "hello"
+    shapes = [read_blendshapes(m) for m in got if wire.is_blendshapes(m)]
+    assert len(shapes) > 15 and max(w.max() for _, w in shapes) > 0.3  # beta decodes alpha's frames and fits them
+    assert float(fitted[0].split()[1]) >= len(shapes)
