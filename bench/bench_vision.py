@@ -5,7 +5,8 @@ Measured side by side in one run, on the public-domain photograph
 
 - detection: MediaPipe FaceLandmarker (Tasks API, IMAGE mode, CPU/XNNPACK),
   478 landmarks + 52 blendshape scores;
-- analysis: the neutral-free mode (canonical face fitted to the stable points),
+- analysis: the neutral-free mode (canonical face fitted to the stable points,
+  its residual bounding the neutral's error),
   the MediaPipe-to-MPEG-4 adapter and the fuzzy analysis (Sec. 5), plus the
   second reading from the blendshape scores through the ARKit bridge;
 - the ARKit bridge alone: FAP frames to 52 coefficients per second, and the
@@ -51,13 +52,17 @@ def main() -> int:
             t0 = time.perf_counter()
             d = det.detect(img)
             t1 = time.perf_counter()
-            neutral = vision.mean_neutral(d.landmarks, str(det.model))
-            out = vision.analyze_detections(neutral, [d], mode="mean-neutral")
+            fit = vision.fit_canonical(d.landmarks, str(det.model))
+            out = vision.analyze_detections(fit.neutral, [d], mode="mean-neutral", fit_residual=fit.residual)
             t2 = time.perf_counter()
             t_det += t1 - t0
             t_ana += t2 - t1
         assert out["frames"][0]["emotion"]
     total = t_det + t_ana
+    frame = out["frames"][0]
+    ranked = sorted(frame["beliefs"].items(), key=lambda kv: -kv[1])
+    print(f"reading (neutral-free mode, mirror image): {frame['emotion']} ({frame['profile']}), beliefs "
+          + ", ".join(f"{e} {b:.3f}" for e, b in ranked[:3]) + f"; fit residual {out['fit_residual']:.2f} px")
     print(f"photographs: {n} x 512x512 (astronaut and its mirror), one core")
     print(f"  detection + analysis : {n / total:8.1f} images/s  ({1e3 * total / n:.2f} ms each)")
     print(f"  detection alone      : {n / t_det:8.1f} images/s  ({1e3 * t_det / n:.2f} ms each)")
