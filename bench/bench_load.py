@@ -2,11 +2,15 @@
 
     python3 bench/bench_load.py [--subscribers 1000] [--seconds 10] [--ws websockets-sansio,wsproto] [--rest-seconds 3]
 
-Everything runs on loopback: the server under test (``emoface serve`` subprocess), and a separate
-client process holding N raw websocket connections (a minimal RFC 6455 reader on asyncio, so the
-client is not the bottleneck). For each frame message the client computes the frame's index
-(intra index + sequence number, protocol/SPEC.md) and its latency = receipt time - (channel epoch +
-index / fps): from the frame's due time on the channel clock to its receipt.
+Everything runs on loopback: the server under test (``emoface serve`` subprocess), and
+``--client-procs`` separate client processes (default 4) sharing the N websocket connections, each a
+minimal RFC 6455 reader on raw sockets and one epoll loop, so that the clients are not the bottleneck
+(their CPU is printed beside the server's). For each frame message a client computes the frame's
+index (intra index + sequence number, through protocol.codec's header helpers) and its latency =
+receipt time - (channel epoch + index / fps): from the frame's due time on the channel clock to its
+receipt, on the one clock of the machine (time.time() in server and clients). Also each frame's first
+receipt by any subscriber (how late the frame left the server, or the machine stalled) apart from
+the fan-out spread. The load average before and after the run is printed: the machine is shared.
 
 Reported per server: delivered and lost frames (seq gaps and the server's "lost" notices), p50/p99
 latency, server CPU (% of one core) and peak RSS, subscribers keeping up (no loss), and fan-out
@@ -33,7 +37,7 @@ import time
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from protocol.codec import SEQ_MOD, frame_header  # noqa: E402
+from protocol.codec import SEQ_MOD, frame_header, is_intra_message  # noqa: E402
 
 WORD = "angry"
 
@@ -71,16 +75,34 @@ def wait_http(port: int, path: str = "/healthz", timeout: float = 30) -> None:
 
 
 # ---------------------------------------------------------------- the client process
+#
+# A client process holds its share of the subscribers on raw non-blocking sockets and one epoll loop
+# (no asyncio: per message it costs a recv and a few comparisons, so the clients use less CPU than the
+# server they measure; the parent prints their CPU). Each message's receipt time is taken right after
+# its recv; server and clients share one clock (time.time() on one machine).
 
 
-class Reader(asyncio.Protocol):
-    """One subscriber: handshake, then unmasked server frames parsed in place."""
+_FIRST: dict[int, tuple[bool, int]] = {}
 
-    def __init__(self, path: bytes, state) -> None:
-        self.path = path
-        self.st = state
-        self.buf = bytearray()
-        self.open = False
+
+def _first_byte(first: int) -> tuple[bool, int]:
+    """(intra?, seq) of a frame message from its first byte, through the protocol's own header helpers (cached)."""
+    kind = _FIRST.get(first)
+    if kind is None:
+        intra = is_intra_message(bytes((first,)))
+        kind = _FIRST[first] = (intra, -1 if intra else frame_header(bytes((first,))).seq)
+    return kind
+
+
+class Reader:
+    """One subscriber: a socket past its handshake; unmasked server frames parsed in place."""
+
+    __slots__ = ("sock", "st", "buf", "base", "expect", "delivered", "lost", "notices", "lat", "closed")
+
+    def __init__(self, sock, st, rest: bytes) -> None:
+        self.sock = sock
+        self.st = st
+        self.buf = b""
         self.base = None  # (intra index, intra seq)
         self.expect = None
         self.delivered = 0
@@ -88,31 +110,15 @@ class Reader(asyncio.Protocol):
         self.notices = 0
         self.lat: list[float] = []
         self.closed = None
+        if rest:
+            self.feed(rest, time.time())
 
-    def connection_made(self, transport) -> None:
-        self.t = transport
-        key = base64.b64encode(os.urandom(16))
-        transport.write(b"GET " + self.path + b" HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Key: " + key + b"\r\nSec-WebSocket-Version: 13\r\n\r\n")
-
-    def data_received(self, data: bytes) -> None:
-        buf = self.buf
-        buf += data
-        if not self.open:
-            end = buf.find(b"\r\n\r\n")
-            if end < 0:
-                return
-            if not buf.startswith(b"HTTP/1.1 101"):
-                self.closed = bytes(buf[:60])
-                self.t.close()
-                return
-            del buf[: end + 4]
-            self.open = True
-            self.st["connected"] += 1
-        now = time.time()
+    def feed(self, data: bytes, now: float) -> None:
+        buf = self.buf + data if self.buf else data
         pos, n = 0, len(buf)
         while n - pos >= 2:
-            b0, b1 = buf[pos], buf[pos + 1]
-            ln, off = b1 & 0x7F, 2
+            b0, ln = buf[pos], buf[pos + 1] & 0x7F
+            off = 2
             if ln == 126:
                 if n - pos < 4:
                     break
@@ -121,26 +127,28 @@ class Reader(asyncio.Protocol):
                 if n - pos < 10:
                     break
                 ln, off = int.from_bytes(buf[pos + 2 : pos + 10], "big"), 10
-            if n - pos < off + ln:
-                break
             p = pos + off
+            if n - p < ln:
+                break
             op = b0 & 0x0F
             if op == 2 and ln >= 1:
                 self.message(buf, p, ln, now)
+            elif op == 9:  # ping: answer with a (masked) pong of the same payload
+                payload = buf[p : p + ln]
+                self.sock.send(bytes((0x8A, 0x80 | ln)) + b"\0\0\0\0" + payload)
             elif op == 8:
                 self.closed = int.from_bytes(buf[p : p + 2], "big") if ln >= 2 else 1005
             pos = p + ln
-        del buf[:pos]
+        self.buf = buf[pos:] if pos < n else b""
 
-    def message(self, buf, p: int, ln: int, now: float) -> None:
+    def message(self, buf: bytes, p: int, ln: int, now: float) -> None:
         first = buf[p]
         st = self.st
         if first < 0x80:
-            # the header through the protocol's own parser (protocol.codec.frame_header): seq modulo
-            # SEQ_MOD; an intra message carries its frame's absolute index, a P message is the next one
-            head = frame_header(bytes(buf[p : p + min(ln, 8)]))
-            seq = head.seq
-            if head.intra:
+            intra, seq = _first_byte(first)
+            if intra:  # it carries its frame's absolute index
+                head = frame_header(buf[p : p + min(ln, 8)])
+                seq = head.seq
                 self.base = (head.index, seq)
             if not st["measuring"]:
                 self.expect = (seq + 1) % SEQ_MOD
@@ -149,69 +157,110 @@ class Reader(asyncio.Protocol):
                 self.lost += (seq - self.expect) % SEQ_MOD
             self.expect = (seq + 1) % SEQ_MOD
             self.delivered += 1
-            if self.base is not None:
-                idx = self.base[0] + (seq - self.base[1]) % SEQ_MOD
+            base = self.base
+            if base is not None:
+                idx = base[0] + (seq - base[1]) % SEQ_MOD
                 lat = now - (st["epoch"] + idx / st["fps"])
                 self.lat.append(lat)
-                first = st["first"]
-                if lat < first.get(idx, 1e9):
-                    first[idx] = lat
-        elif st["measuring"] and b"lost" in bytes(buf[p : p + ln]):
+                firsts = st["first"]
+                if lat < firsts.get(idx, 1e9):
+                    firsts[idx] = lat
+        elif st["measuring"] and b"lost" in buf[p : p + ln]:
             import msgpack
 
-            msg = msgpack.unpackb(bytes(buf[p : p + ln]))
+            msg = msgpack.unpackb(buf[p : p + ln])
             self.notices += int(msg.get("values", {}).get("frames_lost", 0))
 
-    def connection_lost(self, exc) -> None:
-        if self.closed is None:
-            self.closed = "lost"
+
+def _open(port: int, path: bytes) -> tuple[socket.socket, bytes]:
+    """Connect and upgrade (blocking); returns the socket and any bytes after the 101 response."""
+    s = socket.create_connection(("127.0.0.1", port), timeout=30)
+    key = base64.b64encode(os.urandom(16))
+    s.sendall(b"GET " + path + b" HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Key: " + key + b"\r\nSec-WebSocket-Version: 13\r\n\r\n")
+    data = b""
+    while b"\r\n\r\n" not in data:
+        chunk = s.recv(4096)
+        if not chunk:
+            raise RuntimeError("connection closed during the handshake")
+        data += chunk
+    head, _, rest = data.partition(b"\r\n\r\n")
+    if not head.startswith(b"HTTP/1.1 101"):
+        raise RuntimeError(f"handshake refused: {head[:60]!r}")
+    s.setblocking(False)
+    s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    return s, rest
 
 
-async def client_main(args) -> None:
-    """--client: connect N readers, print "ready", wait for "go EPOCH FPS" on stdin, measure, print JSON."""
-    loop = asyncio.get_running_loop()
-    st = {"connected": 0, "measuring": False, "epoch": 0.0, "fps": 25.0, "first": {}}
-    readers = []
+def client_main(args) -> None:
+    """--client: connect N readers, print "ready", on "go EPOCH FPS SECONDS" (stdin) measure, print JSON."""
+    import select
+
+    st = {"measuring": False, "epoch": 0.0, "fps": 25.0, "first": {}}
+    ep = select.epoll()
+    readers: dict[int, Reader] = {}
     path = args.path.encode()
     t0 = time.monotonic()
-    for i in range(args.subscribers):
-        r = Reader(path, st)
-        await loop.create_connection(lambda r=r: r, "127.0.0.1", args.port)
-        readers.append(r)
-        if i % 100 == 99:
-            await asyncio.sleep(0.01)
-    while st["connected"] < args.subscribers and time.monotonic() - t0 < 60:
-        await asyncio.sleep(0.05)
-    print(json.dumps({"ready": st["connected"], "connect_seconds": round(time.monotonic() - t0, 2)}), flush=True)
-    line = await loop.run_in_executor(None, sys.stdin.readline)
-    _, epoch, fps, seconds = line.split()
-    st["epoch"], st["fps"] = float(epoch), float(fps)
-    cpu0 = time.process_time()
-    st["measuring"] = True
-    await asyncio.sleep(float(seconds))
+    for _ in range(args.subscribers):
+        sock, rest = _open(args.port, path)
+        r = Reader(sock, st, rest)
+        readers[sock.fileno()] = r
+        ep.register(sock.fileno(), select.EPOLLIN)
+    print(json.dumps({"ready": len(readers), "connect_seconds": round(time.monotonic() - t0, 2)}), flush=True)
+    stdin = sys.stdin.fileno()
+    os.set_blocking(stdin, False)
+    ep.register(stdin, select.EPOLLIN)
+    line = b""
+    stop = None
+    cpu0 = 0.0
+    while stop is None or time.time() < stop:
+        for fd, _ in ep.poll(0.05):
+            if fd == stdin:
+                line += os.read(stdin, 256)
+                if b"\n" in line:
+                    _, epoch, fps, seconds = line.split()
+                    st["epoch"], st["fps"] = float(epoch), float(fps)
+                    cpu0 = time.process_time()
+                    st["measuring"] = True
+                    stop = time.time() + float(seconds)
+                    ep.unregister(stdin)
+                continue
+            r = readers[fd]
+            try:
+                data = r.sock.recv(65536)
+            except (BlockingIOError, InterruptedError):
+                continue
+            except OSError:
+                data = b""
+            if not data:
+                if r.closed is None:
+                    r.closed = "lost"
+                ep.unregister(fd)
+                continue
+            r.feed(data, time.time())
     st["measuring"] = False
     cpu = time.process_time() - cpu0
+    seconds = float(seconds)
     # latencies as a histogram of 0.1 ms bins (the parent merges the client processes' histograms)
     hist: dict[int, int] = {}
-    for r in readers:
+    for r in readers.values():
         for x in r.lat:
             b = int(x * 10000)
             hist[b] = hist.get(b, 0) + 1
     out = {
         "subscribers": args.subscribers,
-        "connected": st["connected"],
-        "delivered": sum(r.delivered for r in readers),
-        "lost": sum(r.lost for r in readers),
-        "lost_notified": sum(r.notices for r in readers),
-        "keeping_up": sum(1 for r in readers if r.lost == 0 and r.delivered > 0),
+        "connected": len(readers),
+        "delivered": sum(r.delivered for r in readers.values()),
+        "lost": sum(r.lost for r in readers.values()),
+        "lost_notified": sum(r.notices for r in readers.values()),
+        "keeping_up": sum(1 for r in readers.values() if r.lost == 0 and r.delivered > 0),
         "hist": hist,
         "first": st["first"],  # frame index -> the earliest receipt in this process (s after its due time)
-        "client_cpu": cpu / float(seconds),
-        "closed": sum(1 for r in readers if r.closed is not None),
+        "client_cpu": cpu / seconds,
+        "closed": sum(1 for r in readers.values() if r.closed is not None),
     }
     print(json.dumps(out), flush=True)
-    for r in readers:
-        r.t.close()
+    for r in readers.values():
+        r.sock.close()
 
 
 # ---------------------------------------------------------------- the bare websockets ceiling
@@ -297,6 +346,7 @@ def _merge(parts: list[dict]) -> dict:
         max_ms=round((max(hist) + 1) / 10, 1) if hist else None,
         first_p50_ms=round(_quantile(fh, 0.5), 1),
         first_p99_ms=round(_quantile(fh, 0.99), 1),
+        late_frames=sorted(((round(x * 1000, 1), int(i)) for i, x in first.items()), reverse=True)[:8],  # (ms, frame index)
         client_cpu=round(sum(part["client_cpu"] for part in parts), 3),
         client_cpu_max=round(max(part["client_cpu"] for part in parts), 3),
     )
@@ -419,7 +469,7 @@ def main() -> None:
     ap.add_argument("--fps", type=float, default=25.0, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.client:
-        asyncio.run(client_main(args))
+        client_main(args)
         return
     if args.baseline:
         asyncio.run(baseline_main(args))
