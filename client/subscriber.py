@@ -31,7 +31,7 @@ What it does for you:
 - **resynchronisation**: after a resync or a reconnection the server replays the messages
   since its last intra frame; frames already handed out are not handed out twice, and the
   frame slots missed in between are counted as lost. A stream that restarts its numbering
-  (a restarted server) starts afresh.
+  (a restarted server) and a hello nobody asked for (a new driver, a new stream) start afresh.
 - **stats**: fps and kbit/s (every byte of every websocket message) over a sliding window,
   frames, losses, reconnections, control types seen.
 
@@ -285,6 +285,7 @@ class Subscriber:
         self._last_resync = -1e9
         self._iterating = False
         self._gap_is_loss = False  # something was lost since the last frame handed out
+        self._expect_replay = False  # the next hello brings a join state that repeats frames (resync, reconnection)
         self._wake: asyncio.Event | None = None  # set by close(): cuts a backoff sleep short
 
     # -- public
@@ -470,6 +471,7 @@ class Subscriber:
         try:
             await ws.send(msgs.encode_message(msgs.Resync(channel=self.channel)))
             self._counts.resyncs_sent += 1
+            self._expect_replay = True
         except Exception:  # the connection is going away; the reconnection resynchronises
             pass
 
@@ -479,8 +481,9 @@ class Subscriber:
 
         dec = Decoder()
         c = self._counts
+        # a reconnection's hello comes with the join state: frames already handed out come again
+        self._expect_replay = self._last_index is not None
         if self._last_index is not None:
-            self._replay_floor = self._last_index  # a reconnection replays the join state
             self._gap_is_loss = True
         while True:
             try:
@@ -520,8 +523,12 @@ class Subscriber:
                     c.controls.add(m.TYPE)
                     if isinstance(m, msgs.Hello):
                         self.hello = m
-                        if self._last_index is not None:
-                            self._replay_floor = self._last_index
+                        if self._expect_replay and self._last_index is not None:
+                            self._replay_floor = self._last_index  # the join state we asked for (or reconnected to)
+                        else:  # a hello nobody asked for: a new stream (a new driver, a new file): start afresh
+                            self._replay_floor = None
+                            self._last_index = None
+                        self._expect_replay = False
                     elif isinstance(m, msgs.Stats) and m.values.get("event") == "lost":
                         n = m.values.get("frames_lost", 0)
                         c.server_lost += int(n) if isinstance(n, (int, float)) else 0

@@ -108,7 +108,8 @@ class Connection {
     ws.binaryType = "arraybuffer";
     this.dec = new Decoder();
     this.carried = null;
-    this.replayFloor = state.lastIndex;
+    this.replayFloor = null;
+    this.expectReplay = state.lastIndex !== null; // a reconnection's hello brings the join state again
     this.gapIsLoss = state.lastIndex !== null;
     this.gotHello = false;
     ws.onmessage = (e) => this.message(e.data);
@@ -125,6 +126,7 @@ class Connection {
     if (now - this.lastResync < 1000 || this.ws.readyState !== WebSocket.OPEN) return;
     this.lastResync = now;
     this.ws.send(encodeMessage({ type: "resync", channel: this.channel }));
+    this.expectReplay = true;
   }
 
   message(data) {
@@ -192,7 +194,9 @@ class Connection {
       this.gotHello = true;
       this.failures = 0;
       this.carried = null;
-      if (state.lastIndex !== null) this.replayFloor = state.lastIndex;
+      if (this.expectReplay && state.lastIndex !== null) this.replayFloor = state.lastIndex;
+      else { this.replayFloor = null; state.lastIndex = null; } // a hello nobody asked for: a new stream
+      this.expectReplay = false;
       if (this.since === null) this.since = performance.now() / 1000;
       setConn(`live: ${this.channel} — ${m.fps} fps, ${m.faps.length} FAPs, fap_quant ${m.fap_quant}`, "ok");
       state.status = "live";
