@@ -464,12 +464,14 @@ class Subscriber:
         return ws
 
     async def _resync(self, ws) -> None:
+        from websockets.protocol import State
+
         now = time.monotonic()
-        if now - self._last_resync < self.resync_interval:
-            return
+        if now - self._last_resync < self.resync_interval or ws.state is not State.OPEN:
+            return  # (a closing connection's send() would wait for the close: the reconnection resynchronises)
         self._last_resync = now
         try:
-            await ws.send(msgs.encode_message(msgs.Resync(channel=self.channel)))
+            await asyncio.wait_for(ws.send(msgs.encode_message(msgs.Resync(channel=self.channel))), 1.0)
             self._counts.resyncs_sent += 1
             self._expect_replay = True
         except Exception:  # the connection is going away; the reconnection resynchronises

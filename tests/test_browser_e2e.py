@@ -251,12 +251,18 @@ def test_subscriber_counts_frames_lost_for_good():
     dropped = {13, 14}
 
     async def handler(ws):
+        async def drain():  # read (and ignore) the client's resync requests, as a server would
+            async for _ in ws:
+                pass
+
+        reader = asyncio.create_task(drain())
         await ws.send(hello)
         for i, m in enumerate(msgs):
             if i not in dropped:
                 await ws.send(m)
         await ws.send(end)
         await ws.close(1000, "done")
+        await reader
 
     async def scenario():
         port = free_port()
@@ -348,6 +354,11 @@ def browser():
 
 
 def open_player(browser, server, channel):
+    r = server.get("/face_model.json")
+    assert r.status_code == 200 and r.json().get("schema") == "emoface-face/1", (
+        f"GET /face_model.json answered {r.status_code}: the server must serve client/data/face_model.json there "
+        "(the player draws the face from it; .coord/client-web.md)"
+    )
     page = browser.new_page(viewport={"width": 1100, "height": 800})
     problems = []
     page.on("console", lambda m: problems.append(f"console {m.type}: {m.text}") if m.type in ("error", "warning") else None)
