@@ -11,7 +11,6 @@ import asyncio
 import json
 import os
 import pathlib
-import shutil
 import subprocess
 import sys
 import time

@@ -126,8 +126,6 @@ async def _watch(args: argparse.Namespace) -> int:
             async for ev in sub:
                 if isinstance(ev, FrameEvent):
                     if args.gif:
-                        import numpy as np
-
                         carried = ev.mask.copy() if carried is None else (carried | ev.mask)
                         frames.append((ev.index, ev.held, carried.copy()))
                         if len(frames) > 2 * GIF_MAX_FRAMES:
