@@ -231,6 +231,19 @@ def get_render(
 # ---------------------------------------------------------------- operations
 
 
+@router.get("/face_model.json", include_in_schema=False)
+def face_model():
+    """The predefined face model (client/data/face_model.json): the browser player draws the face from it,
+    the same data file as the Python renderer's."""
+    from fastapi.responses import FileResponse
+
+    from client.face_model import MODEL_PATH
+
+    if not MODEL_PATH.is_file():
+        raise ApiError(404, "no_face_model", f"{MODEL_PATH.name} is not installed with this server", accepted="a source checkout or the full package")
+    return FileResponse(MODEL_PATH, media_type="application/json")
+
+
 @router.get("/healthz", tags=["operations"], summary="Liveness and readiness")
 def healthz(request: Request):
     service = _service(request)

@@ -80,20 +80,36 @@ def subscribe_problem(settings: Settings, channel: str, token: str | None) -> st
     return None
 
 
-def origin_problem(settings: Settings, origin: str | None) -> str | None:
+def origin_problem(settings: Settings, origin: str | None, own: str | None = None) -> str | None:
+    """Why a websocket with this ``Origin`` may not connect (None: it may).
+
+    No Origin (a non-browser client) and ``own`` (the server's own origin, scheme://Host of the
+    request: the player page this server serves) are always accepted; the allow-list is for
+    other sites' pages. A page elsewhere cannot pass as ours: the browser sets both headers.
+    """
     if origin is None:
         return None
     allowed = settings.allowed_origins
     if "*" in allowed or origin in allowed:
         return None
+    if own is not None and origin.lower() == own.lower():
+        return None
     if not allowed:
-        return f"Origin {origin} is not allowed: the allow-list (EMOFACE_ALLOWED_ORIGINS) is empty, so browser pages may not connect"
+        return f"Origin {origin} is not allowed: EMOFACE_ALLOWED_ORIGINS is empty (only own pages may connect)"
     return f"Origin {origin} is not in the allow-list (EMOFACE_ALLOWED_ORIGINS)"
+
+
+def own_origin(websocket) -> str | None:
+    """scheme://Host of a websocket request as a browser page served here would send it as its Origin."""
+    host = websocket.headers.get("host")
+    if not host:
+        return None
+    return f"{'https' if websocket.url.scheme == 'wss' else 'http'}://{host}"
 
 
 def check_websocket(settings: Settings, websocket, *, drive: bool, channel: str) -> None:
     """Raise :class:`WsRefusal` (1008) when the websocket may not connect."""
-    problem = origin_problem(settings, websocket.headers.get("origin"))
+    problem = origin_problem(settings, websocket.headers.get("origin"), own_origin(websocket))
     if problem is None:
         token = bearer(websocket.headers, dict(websocket.query_params))
         if drive:

@@ -242,6 +242,8 @@ def test_security_refusals_say_which_check(srv):
         assert control_of(ws.recv(timeout=5)).TYPE == "hello"
     with connect(srv.ws_url + "/stream/ok", origin="http://good.example") as ws:
         assert control_of(ws.recv(timeout=5)).TYPE == "hello"
+    with connect(srv.ws_url + "/stream/ok", origin=srv.url) as ws:  # the server's own page (the player)
+        assert control_of(ws.recv(timeout=5)).TYPE == "hello"
     r = srv.post("/channels/x/play", json={"word": "sad"})
     assert r.status_code == 401 and "Bearer" in r.json()["accepted"]
     r = srv.post("/channels/x/play", json={"word": "sad", "emotion": "joy"}, headers=AUTH)
@@ -313,3 +315,17 @@ def test_no_token_means_only_loopback_may_drive():
 def test_handshake_rejected_for_plain_http(srv):
     with pytest.raises(InvalidStatus):
         connect(srv.ws_url + "/nowhere")
+
+
+def test_own_pages_connect_with_an_empty_allow_list_and_the_face_model_is_served():
+    from client.face_model import MODEL_PATH
+
+    with ServeProcess() as s:
+        with connect(s.ws_url + "/stream/own", origin=s.url) as ws:
+            assert control_of(ws.recv(timeout=5)).TYPE == "hello"
+        with connect(s.ws_url + "/stream/own", origin="http://elsewhere.example") as ws:
+            code, reason = _closed(ws)
+        r = s.get("/face_model.json")
+    assert code == 1008 and "EMOFACE_ALLOWED_ORIGINS" in reason and "own pages" in reason
+    assert r.status_code == 200 and r.headers["content-type"].startswith("application/json")
+    assert r.json() == json.loads(MODEL_PATH.read_text())
