@@ -365,6 +365,18 @@ async def _producer_points(p: _Producer, obj: dict) -> bytes | None:
     return None
 
 
+async def _release_render(p: _Producer) -> None:
+    """The producer is gone: a profile it made the channel hold (render=profile) blends back to neutral."""
+    if p.rendered is None or p.rendered == "neutral":
+        return
+    p.rendered = None
+    play = {"emotion": "neutral", "profile": "neutral", "method": "recognised", "onset": RENDER_BLEND, "apex": 0.0, "offset": 0.0, "hold": False, "values": {}, "started": time.time()}
+    try:
+        await p.service.hub.backend.command(p.ch, {"kind": "play", "play": play})
+    except Exception:  # the channel went away (shutdown): nothing to release
+        pass
+
+
 async def _render_profile(p: _Producer, last: dict, beliefs: dict[str, float]) -> bytes | None:
     """Re-synthesise what the analysis recognised (Figure 1: "should the results of the analysis
     coincide with the system's knowledge ... the expression can be rendered using predefined FAP
@@ -436,6 +448,7 @@ async def publish(websocket: WebSocket, channel: str):
     while True:
         message = await websocket.receive()
         if message["type"] == "websocket.disconnect":
+            await _release_render(p)
             return
         text, data = message.get("text"), message.get("bytes")
         problem = _size_problem(text if text is not None else data, s.max_message_bytes)
@@ -506,6 +519,7 @@ async def publish(websocket: WebSocket, channel: str):
             break
         if reply is not None:
             await websocket.send_bytes(reply)
+    await _release_render(p)
     if close[0] != CLOSE_NORMAL:
         service.metrics.ws_errors.labels(str(close[0])).inc()
     try:

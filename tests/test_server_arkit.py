@@ -118,6 +118,11 @@ def test_render_profile_resynthesises_the_recognised_profile_through_the_animato
     for j, v in want.items():
         assert abs(held[j - 1] - v) <= 1.0, (j, held[j - 1], v)
     assert state["playing"]["method"] == "recognised" and state["playing"]["profile"] == "surprise P(0)" and state["playing"]["hold"]
+    # the producer is gone: the held profile blends back to neutral
+    with connect(srv.ws_url + "/stream/rs") as sub:
+        after = messages(sub, seconds=0.8)
+    frames, _, _ = decode_all(after)
+    assert frames and not frames[-1].held.any()
 
 
 def test_render_faps_is_the_default_and_render_is_checked(srv):
