@@ -40,7 +40,7 @@ class Settings(BaseSettings):
     subscribe_tokens: dict[str, str] = Field(default_factory=dict, description='per-channel subscribe tokens, JSON {"channel": "token"}; channels not listed are open')
     allowed_origins: Annotated[list[str], NoDecode] = Field(
         default_factory=list,
-        description="websocket Origin allow-list (JSON list or comma-separated; '*' allows any); requests without Origin (non-browser clients) are accepted",
+        description="websocket Origin allow-list for other sites' pages (JSON list or comma-separated; '*' allows any); requests without Origin (non-browser clients) and this server's own pages (Origin = its scheme://Host) are always accepted",
     )
     max_message_bytes: int = Field(65536, ge=256, description="largest websocket message accepted from a client")
     max_body_bytes: int = Field(4 * 1024 * 1024, ge=1024, description="largest HTTP request body (POST /analyze, /emotions, /play)")
