@@ -623,13 +623,19 @@ def _apply_intra(st: _State, q: list[int], index: int) -> None:
 
 
 def _check_values(values, mask, cfg: StreamConfig):
-    v = np.asarray(values, dtype=np.float64)
+    try:
+        v = np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ProtocolError(f"a frame is 68 FAP values (numbers, FAP 1..68): {exc}") from None
     if v.shape != (68,):
         raise ProtocolError(f"a frame is 68 FAP values (FAP 1..68), got shape {v.shape}")
     if mask is None:
         m = cfg.fap_mask
     else:
-        m = np.asarray(mask)
+        try:
+            m = np.asarray(mask, dtype=bool)
+        except (TypeError, ValueError) as exc:
+            raise ProtocolError(f"a frame mask is 68 booleans (FAP 1..68): {exc}") from None
         if m.shape != (68,):
             raise ProtocolError(f"a frame mask is 68 booleans (FAP 1..68), got shape {m.shape}")
         m = m.astype(bool)
@@ -683,6 +689,7 @@ class Encoder:
         self.bytes_out = 0
         self.messages = 0
         self.intra_frames = 0
+        self.intra_fallbacks = 0  # frames no P frame could code, sent as intra frames
         self.mode_counts = {name: 0 for name in ("intra",) + MODE_NAMES}
 
     # -- public
@@ -713,6 +720,7 @@ class Encoder:
             "messages": self.messages,
             "bytes": self.bytes_out,
             "intra_frames": self.intra_frames,
+            "intra_fallbacks": self.intra_fallbacks,
             "modes": dict(self.mode_counts),
         }
 
@@ -744,6 +752,15 @@ class Encoder:
         x = np.where(mfull, np.asarray(values, dtype=np.float64), 0.0)[self._pos] / self._steps
         out: list[bytes] = []
         intra = self._force_intra or self._frames_since_intra >= cfg.intra_interval
+        tgt = None
+        if not intra:
+            # choose before writing a bit: a frame no P frame can code (a cross-FAP prediction that leaves a
+            # residual beyond the code's range, an index step beyond 2^26) becomes an intra frame, which codes
+            # every in-range frame (SPEC.md §5.7)
+            tgt = self._choose(q, m, index - self._st.index, self._shape_to_send(x, m))
+            if tgt is None:
+                intra = True
+                self.intra_fallbacks += 1
         if intra:
             out += self._close()
             self._start_message(intra=True, index=index)
@@ -761,11 +778,7 @@ class Encoder:
                 self._start_message(intra=False, index=index)
             else:
                 self._rc.encode(1, self._st.models.more[min(self._in_msg, MORE_CTX - 1)])
-            tgt = self._choose(q, m, index - self._st.index, self._shape_to_send(x, m))
-            io = _EncIO(self._rc)
-            res = _p_syntax(io, self._st, tgt)
-            if any(res[0][p] != q[p] for p in range(len(q)) if m[p]):  # pragma: no cover - by construction
-                raise AssertionError("encoder reconstruction differs from its target")
+            res = _p_syntax(_EncIO(self._rc), self._st, tgt)  # the same decisions the dry run in _choose checked
             _apply_p(self._st, *res)
             self._frames_since_intra += 1
             self.mode_counts[MODE_NAMES[tgt.mode]] += 1
@@ -836,8 +849,13 @@ class Encoder:
                 return None  # the decoders' shape is this direction already (to its precision)
         return shape
 
-    def _choose(self, q: list[int], m: list[bool], step: int, new_shape: list[int] | None = None) -> _Target:
-        """Pick the mode (and scale) with the fewest estimated bits; with ``new_shape``, send it."""
+    def _choose(self, q: list[int], m: list[bool], step: int, new_shape: list[int] | None = None) -> _Target | None:
+        """Pick the P frame (mode, scale; with ``new_shape``, send it) with the fewest estimated bits.
+
+        Every candidate is run through the frame syntax dry (:class:`_CostIO`, no state changes): it is kept
+        only if every value is codable and it reconstructs the frame exactly. None when no candidate does
+        (the caller codes an intra frame instead).
+        """
         st = self._st
         best: _Target | None = None
         best_bits = float("inf")
@@ -846,15 +864,15 @@ class Encoder:
             tgt = _Target(q=q, mask=m, step=step, mode=mode, scale=scale, shape=new_shape if mode == SCALE else None)
             cio = _CostIO()
             try:
-                _p_syntax(cio, st, tgt)
+                res = _p_syntax(cio, st, tgt)
             except ProtocolError:
-                continue
+                continue  # a residual, scale or index step beyond what the syntax codes
+            if any(res[0][p] != q[p] for p in range(len(q)) if m[p]):
+                continue  # never send a frame the decoders would reconstruct differently
             if cio.bits < best_bits:
                 best, best_bits = tgt, cio.bits
-        if best is None:
-            if new_shape is not None:  # pragma: no cover - a sent shape always has a codable scale
-                return self._choose(q, m, step)
-            raise AssertionError("no prediction mode can code the frame")  # pragma: no cover - hold codes any frame
+        if best is None and new_shape is not None:
+            return self._choose(q, m, step)  # no codable scale with the new shape: try the current state
         return best
 
     def _candidates(self, q: list[int], m: list[bool]):

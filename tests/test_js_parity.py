@@ -190,9 +190,9 @@ def test_quant_steps_match_the_fap_table():
 
 
 def test_random_streams_decode_identically():
-    # seed 39 is left out: the Python encoder cannot code one of its frames (a cross-FAP prediction leaves a
-    # residual over 2^20: AssertionError "no prediction mode can code the frame"; reported), so no bytes to compare
-    streams = {f"random-{seed}": random_stream(seed) for seed in range(39)}
+    # seed 39 has a frame no P frame can code (a cross-FAP prediction leaves a residual over 2^20 in every
+    # mode): the encoder sends it as an intra frame, which both decoders must read alike
+    streams = {f"random-{seed}": random_stream(seed) for seed in range(40)}
     counts = check_streams(streams)
     assert counts["frames"] > 2000
     assert counts["modes"] == {"intra", "hold", "velocity", "scale"}, counts["modes"]
