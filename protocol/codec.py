@@ -31,9 +31,13 @@ reconstruction, adaptive arithmetic coding with models reset at intra frames;
 
 The encoder never emits a frame its decoder cannot read: both sides run the
 same state machine (:class:`_State`) and the same frame syntax
-(:func:`_frame_syntax`); the encoder's bits go through that syntax once more in
-the decoder's direction in the tests, and every message ends with a canonical
-range-coder termination the decoder re-checks (damage is detected).
+(:func:`_p_syntax`, :func:`_intra_syntax`); every candidate P frame is run
+through that syntax dry before a bit is written and kept only if every value
+is codable and it reconstructs the frame exactly; a frame no P frame can code
+(a cross-FAP prediction beyond the residual code, an index step beyond 2^26)
+is sent as an intra frame, which codes every in-range frame (SPEC.md §5.7).
+Every message ends with a canonical range-coder termination the decoder
+re-checks (damage is detected).
 """
 
 from __future__ import annotations
@@ -279,8 +283,8 @@ class _State:
 
     # -- cross-FAP prediction (SPEC.md §5.5)
     def refs(self) -> list[int]:
-        """ref[j] = masked position k < j with the largest R2 = floor(256 sxy[j,k]^2 / ((sxx_k + L)(sxx_j + L))) >= R2_MIN
-        (ties: the largest k); -1 if none."""
+        """ref[j] = masked position k < j with sxx_k > 0 and the largest R2 = floor(256 sxy[j,k]^2 / ((sxx_k + L)(sxx_j + L)))
+        >= R2_MIN (ties: the largest k); -1 if none."""
         n = self.n
         out = [-1] * n
         if n == 0:
@@ -290,7 +294,10 @@ class _State:
         num = 256 * self.sxy * self.sxy
         den = d[:, None] * d[None, :]
         r2 = num // den
-        r2 = np.where(np.tril(m[:, None] & m[None, :], -1), r2, -1)
+        # a reference needs energy (sxy[k,k] > 0): halving floors an energy of 1 to 0 while a negative sxy[j,k]
+        # stays -1, and cross() divides by sxy[k,k] (SPEC.md §5.2)
+        live = m & (np.diagonal(self.sxy) > 0)
+        r2 = np.where(np.tril(m[:, None] & live[None, :], -1), r2, -1)
         rev = r2[:, ::-1]
         best_rev = rev.argmax(axis=1)
         best = rev[np.arange(n), best_rev]
@@ -982,7 +989,7 @@ class Decoder:
             self.synced = False
             self._lost = True
             raise
-        except (IndexError, ValueError, OverflowError) as exc:  # pragma: no cover - defensive: never escape as non-protocol
+        except (IndexError, ValueError, OverflowError, ZeroDivisionError) as exc:  # pragma: no cover - defensive: never escape as non-protocol
             self.synced = False
             self._lost = True
             raise ProtocolError(f"damaged frame message: {exc}") from None

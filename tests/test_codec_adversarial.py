@@ -217,3 +217,56 @@ def test_an_index_step_beyond_the_p_frame_code_becomes_an_intra_frame():
     assert [f.index for f in frames] == [0, 1 << 27, (1 << 27) + 1]
     assert [f.intra for f in frames] == [True, True, False]
     assert enc.stats["intra_fallbacks"] == 1
+
+
+def _round_trip(cfg: StreamConfig, rows: list[np.ndarray]) -> Encoder:
+    """Encode frames given in steps (one row per frame, the FAP set's columns), decode, compare within half a step."""
+    cols = np.array([j - 1 for j in cfg.faps])
+    stp = steps(cfg.fap_quant)[cols]
+    enc = Encoder(cfg)
+    dec = Decoder()
+    out = [enc.hello()]
+    for r in rows:
+        v = np.zeros(68)
+        v[cols] = np.asarray(r, dtype=np.float64) * stp
+        out += enc.encode(v)
+    out += enc.end()
+    frames = [e for m in out for e in dec.receive(m) if isinstance(e, Frame)]
+    assert len(frames) == len(rows)
+    for fr, r in zip(frames, rows):
+        assert np.abs(fr.values[cols] / stp - np.asarray(r)).max() <= 0.5 + 1e-9
+    return enc
+
+
+def _zero_energy_rows(small: tuple[int, int], swing: int, frames: int) -> list[np.ndarray]:
+    """F3, F4 move by ``small`` steps once (energies 1..4, a negative cross term), then hold while F5 swings by
+    ``swing`` steps each frame: the energy halvings floor F3's and F4's energies to 0 while their cross term
+    stays -1 (floor of -1/2), R2(F4, F3) = 256, and cross() would divide by F3's zero energy."""
+    a, b = small
+    rows = [np.array([100.0, 50.0, 0.0]), np.array([100.0 + a, 50.0 + b, 0.0])]
+    rows += [np.array([100.0 + a, 50.0 + b, swing if k % 2 else -swing]) for k in range(frames)]
+    return rows
+
+
+def test_a_reference_without_energy_is_never_used():
+    """SPEC.md §5.2: ref(j) takes only k with sxy[k][k] > 0. Before that rule this stream made the encoder (and
+    any decoder of such a stream) divide by zero: ZeroDivisionError after the third halving."""
+    cfg = StreamConfig(faps=(3, 4, 5), intra_interval=1000)
+    rows = _zero_energy_rows((1, -1), 300, 80)
+    enc = _round_trip(cfg, rows)
+    st_ = enc._st
+    assert st_.sxy[0, 0] == 0 and st_.sxy[1, 1] == 0 and st_.sxy[1, 0] == -1  # the state that used to divide by zero
+    assert st_.refs()[1] == -1
+
+
+@SETTINGS
+@given(
+    st.integers(1, 31),
+    st.tuples(st.integers(-2, 2), st.integers(-2, 2)),
+    st.integers(200, Q_MAX),
+    st.integers(17, 90),
+    st.sampled_from([1, 2, 3, 7]),
+)
+def test_energy_halvings_never_break_the_cross_fap_prediction(fq, small, swing, frames, fpm):
+    cfg = StreamConfig(fap_quant=fq, faps=(3, 4, 5), intra_interval=1000, frames_per_message=fpm)
+    _round_trip(cfg, _zero_energy_rows(small, swing, frames))

@@ -198,6 +198,38 @@ def test_random_streams_decode_identically():
     assert counts["modes"] == {"intra", "hold", "velocity", "scale"}, counts["modes"]
 
 
+def _edge_stream(faps, rows, indices=None, fpm=1) -> list[bytes]:
+    """Frames given in quantisation steps (columns of ``faps``)."""
+    enc = Encoder(StreamConfig(faps=faps, intra_interval=1000, frames_per_message=fpm))
+    cols = [j - 1 for j in faps]
+    out = [enc.hello()]
+    for i, r in enumerate(rows):
+        v = np.zeros(68)
+        v[cols] = np.asarray(r, dtype=np.float64) * steps(1)[cols]
+        out += enc.encode(v, index=None if indices is None else indices[i])
+    return out + enc.end()
+
+
+def test_edge_streams_decode_identically():
+    """Streams at the codec's edges (SPEC.md §5.2, §5.7): cross-FAP statistics whose energies the halvings
+    floored to 0 under a cross term of -1 (a reference without energy is never used); a frame no P frame can
+    code, sent as an intra frame in the middle of a grouped message; an index step beyond the P frame's code."""
+    zero = [[100, 50, 0], [101, 49, 0]] + [[101, 49, 300 if k % 2 else -300] for k in range(80)]
+    drift = [[0, 0, 0, 0]]
+    for k, a in enumerate([1, 2, -1, 3, 1, -2]):
+        x = drift[-1]
+        drift.append([x[0] + a, x[1] + 255 * a, x[2] - 255 * a, 1000 * ((k * 7) % 5 - 2)])
+    drift += [[19988, 20181, 1004, -14037], [-32767, 32767, 32767, -32767], [0, 0, 0, 0]]
+    streams = {
+        "zero-energy": _edge_stream((3, 4, 5), zero),
+        "cross-fallback": _edge_stream((3, 4, 5, 6), drift, fpm=4),
+        "step-fallback": _edge_stream((3, 19, 20), [[10, 1, 1], [11, 2, 2], [12, 3, 3]], indices=[0, 1 << 27, (1 << 27) + 1]),
+    }
+    counts = check_streams(streams)
+    assert counts["errors"] == 0
+    assert counts["frames"] == len(zero) + len(drift) + 3
+
+
 def test_real_fap_files_decode_identically(fap_dir):
     counts = check_streams(real_streams(fap_dir))
     assert counts["frames"] > 1000

@@ -694,7 +694,7 @@ class State {
       const dj = S[j * n + j] + CROSS_PRIOR;
       let best = -1, bestK = -1;
       for (let k = j - 1; k >= 0; k--) {
-        if (!mask[k]) continue;
+        if (!mask[k] || S[k * n + k] <= 0) continue; // a reference needs energy: crossPred divides by it (SPEC.md 5.2)
         const s = S[j * n + k];
         const r2 = fdiv(256 * s * s, dj * (S[k * n + k] + CROSS_PRIOR));
         if (r2 > best) { best = r2; bestK = k; }
