@@ -1,6 +1,7 @@
 """Load benchmark: N websocket subscribers on one channel at 25 fps, ours beside a bare ``websockets`` server.
 
-    python3 bench/bench_load.py [--subscribers 1000] [--seconds 10] [--ws websockets-sansio,wsproto] [--rest-seconds 3]
+    python3 bench/bench_load.py [--subscribers 1000] [--seconds 10] [--ws websockets-sansio,websockets-sansio/tasks,wsproto]
+                                [--client-procs 4] [--repeat 1] [--rest-seconds 3]
 
 Everything runs on loopback: the server under test (``emoface serve`` subprocess), and
 ``--client-procs`` separate client processes (default 4) sharing the N websocket connections, each a
@@ -10,7 +11,9 @@ index (intra index + sequence number, through protocol.codec's header helpers) a
 receipt time - (channel epoch + index / fps): from the frame's due time on the channel clock to its
 receipt, on the one clock of the machine (time.time() in server and clients). Also each frame's first
 receipt by any subscriber (how late the frame left the server, or the machine stalled) apart from
-the fan-out spread. The load average before and after the run is printed: the machine is shared.
+the fan-out spread, and how late an idle process's 2 ms sleeps woke meanwhile (the machine's own
+stalls). The load average before and after the run is printed: the machine is shared. ``--repeat N``
+has the servers take turns N times and reports medians, so a slow spell falls on all of them.
 
 Reported per server: delivered and lost frames (seq gaps and the server's "lost" notices), p50/p99
 latency, server CPU (% of one core) and peak RSS, subscribers keeping up (no loss), and fan-out
@@ -312,6 +315,19 @@ async def baseline_main(args) -> None:
 # ---------------------------------------------------------------- orchestration
 
 
+def sleep_jitter(seconds: float, nap: float = 0.002) -> dict:
+    """How late a process that sleeps 2 ms at a time wakes, meanwhile (the parent is otherwise idle): what the
+    machine's scheduler alone adds to any latency (on a shared VM, stalls of tens of ms happen with no load of ours)."""
+    over = []
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        t = time.perf_counter()
+        time.sleep(nap)
+        over.append((time.perf_counter() - t - nap) * 1000)
+    over.sort()
+    return {"oversleep_p99_ms": round(over[int(0.99 * len(over))], 1), "oversleep_max_ms": round(over[-1], 1)}
+
+
 def _quantile(hist: dict[int, int], f: float) -> float:
     """The f-quantile (ms) of a 0.1 ms histogram."""
     total = sum(hist.values())
@@ -392,7 +408,9 @@ def run_load(kind: str, n: int, seconds: float, fps: float = 25.0, procs: int = 
     for c in clients:
         c.stdin.write(f"go {epoch} {fps} {seconds}\n")
         c.stdin.flush()
+    jitter = sleep_jitter(seconds)
     result = _merge([json.loads(c.stdout.readline()) for c in clients])
+    result.update(jitter)
     cpu = (proc_cpu(server.pid) - cpu0) / (time.monotonic() - t0)
     result.update(
         server=kind,
@@ -435,6 +453,17 @@ async def _http_load(port: int, path: str, seconds: float, conns: int = 8) -> fl
     return done / (time.monotonic() - t0)
 
 
+def _median_run(runs: list[dict]) -> dict:
+    """The median of each numeric figure over repeated measurements of one server (the others from the first)."""
+    out = dict(runs[0])
+    for key, value in runs[0].items():
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            vals = sorted(r[key] for r in runs if isinstance(r.get(key), (int, float)))
+            out[key] = vals[len(vals) // 2]
+    out["runs"] = len(runs)
+    return out
+
+
 def run_rest(seconds: float) -> dict:
     port = free_port()
     env = {k: v for k, v in os.environ.items() if not k.startswith("EMOFACE_")}
@@ -461,6 +490,7 @@ def main() -> None:
         help="servers of ours to run, comma-separated: a uvicorn websocket implementation, or one + '/tasks' (EMOFACE_DIRECT_WRITES=false: a writer task per subscriber, the previous path)",
     )
     ap.add_argument("--client-procs", type=int, default=4, help="client processes sharing the subscribers (default 4)")
+    ap.add_argument("--repeat", type=int, default=1, help="measure each server this many times, taking turns; report medians (default 1)")
     ap.add_argument("--rest-seconds", type=float, default=3.0)
     ap.add_argument("--client", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--baseline", action="store_true", help=argparse.SUPPRESS)
@@ -475,7 +505,7 @@ def main() -> None:
         asyncio.run(baseline_main(args))
         return
     load_before = os.getloadavg()
-    results = [run_load("baseline", args.subscribers, args.seconds, procs=args.client_procs)]
+    kinds = ["baseline"]
     for kind in args.ws.split(","):
         if kind.startswith("wsproto"):
             try:
@@ -483,10 +513,17 @@ def main() -> None:
             except ImportError:
                 print("wsproto: not installed (pip install wsproto), skipped")
                 continue
-        results.append(run_load(kind, args.subscribers, args.seconds, procs=args.client_procs))
+        kinds.append(kind)
+    # --repeat N: the servers take turns N times (baseline, ours, ..., baseline, ours, ...), so that a slow spell of a
+    # shared machine falls on all of them; each figure is the median of its N measurements
+    runs: dict[str, list[dict]] = {k: [] for k in kinds}
+    for _ in range(args.repeat):
+        for kind in kinds:
+            runs[kind].append(run_load(kind, args.subscribers, args.seconds, procs=args.client_procs))
+    results = [_median_run(runs[k]) for k in kinds]
     base = results[0]
     load_after = os.getloadavg()
-    cols = ("server", "subscribers", "delivered", "lost", "lost_notified", "keeping_up", "p50_ms", "p99_ms", "max_ms", "first_p50_ms", "first_p99_ms", "server_cpu", "client_cpu", "peak_rss_mb", "rss_per_idle_sub_kb", "frames_per_s", "frames_per_cpu_s")
+    cols = ("server", "subscribers", "delivered", "lost", "lost_notified", "keeping_up", "p50_ms", "p99_ms", "max_ms", "first_p50_ms", "first_p99_ms", "oversleep_max_ms", "server_cpu", "client_cpu", "peak_rss_mb", "rss_per_idle_sub_kb", "frames_per_s", "frames_per_cpu_s")
     print(
         f"load: {args.subscribers} subscribers on one channel at 25 fps for {args.seconds:g} s (loopback, {os.cpu_count()} cores), "
         f"{args.client_procs} client processes; load average before {load_before[0]:.2f} {load_before[1]:.2f} {load_before[2]:.2f}, "
@@ -494,6 +531,7 @@ def main() -> None:
     )
     print(
         "  (latency: frame due time on the channel clock to receipt; first_*: each frame's earliest receipt by any subscriber;"
+        " oversleep_max_ms: the longest a 2 ms sleep of an idle process overran meanwhile (the machine's own stalls);"
         " server_cpu, client_cpu: cores used during the measurement, client_cpu summed over the client processes)"
     )
     print("  ".join(f"{c:>12}" for c in cols))
@@ -508,9 +546,15 @@ def main() -> None:
             f"delivered {r['frames_per_s'] / max(1, base['frames_per_s']):.2f} x its frames/s; p99 {r['p99_ms']} ms; "
             f"{r['keeping_up']}/{r['subscribers']} without loss; idle connections per GB ~{per_gb:,.0f}; goal (p99 < 50 ms, no loss): {'met' if goal else 'NOT met'}"
         )
+    if args.repeat > 1:
+        b_runs = runs["baseline"]
+        for kind in kinds[1:]:
+            ratios = sorted(r["frames_per_cpu_s"] / b["frames_per_cpu_s"] for r, b in zip(runs[kind], b_runs) if r["frames_per_cpu_s"] and b["frames_per_cpu_s"])
+            p99s = sorted(r["p99_ms"] for r in runs[kind])
+            print(f"  {kind}: over {args.repeat} turns, throughput ratio {ratios[0]:.2f}-{ratios[-1]:.2f}, p99 {p99s[0]}-{p99s[-1]} ms (baseline p99 {min(r['p99_ms'] for r in b_runs)}-{max(r['p99_ms'] for r in b_runs)} ms)")
     rest = run_rest(args.rest_seconds)
     print(f"REST: /synthesize {rest['synthesize_rps']} req/s, /healthz {rest['healthz_rps']} req/s, ratio {rest['ratio']}")
-    print(json.dumps({"load": results, "rest": rest, "loadavg_before": load_before, "loadavg_after": load_after}))
+    print(json.dumps({"load": results, "runs": runs, "rest": rest, "loadavg_before": load_before, "loadavg_after": load_after}))
 
 
 if __name__ == "__main__":
