@@ -137,7 +137,7 @@ class Message:
 
 @dataclass(frozen=True)
 class Hello(Message):
-    """Server -> client, first message of every stream: the stream's parameters (SPEC.md §3.1).
+    """Server -> client, first message of every stream: the stream's parameters (SPEC.md §3).
 
     ``faps`` is the FAP set the stream may carry (each frame's mask is a subset);
     ``frames_per_message`` is the largest number of frames one frame message holds.
@@ -356,9 +356,48 @@ class Resync(Message):
         return cls(channel=d.get("channel"))
 
 
+#: Coefficients in a :class:`Blendshapes` message: Apple ARKit's 52 blendshapes, in alphabetical order
+#: (the list is ``profiles.arkit.ARKIT_BLENDSHAPES``; ``protocol`` does not import ``profiles``).
+BLENDSHAPE_COUNT = 52
+
+
+@dataclass(frozen=True)
+class Blendshapes(Message):
+    """Server -> client, one per frame to a ``?format=arkit`` subscriber: ARKit weights instead of FAPs (SPEC.md §3.1).
+
+    ``frame`` is the index of the FAP frame the weights were fitted to; ``w`` is :data:`BLENDSHAPE_COUNT`
+    bytes (a msgpack bin), ``w[k] = round(255 * weight k)`` in ARKit's alphabetical order
+    (``profiles.arkit.quantize_weights``; read back with ``dequantize_weights`` or :meth:`weights`).
+    """
+
+    TYPE: ClassVar[str] = "blendshapes"
+    frame: int = 0
+    w: bytes = bytes(BLENDSHAPE_COUNT)
+
+    def __post_init__(self) -> None:
+        _int(self.frame, "blendshapes", "frame", lo=0)
+        w = self.w
+        if not isinstance(w, (bytes, bytearray, memoryview)):
+            raise ProtocolError(
+                f"blendshapes.w must be bytes (a msgpack bin of {BLENDSHAPE_COUNT} weights, round(255 w) each), got {type(w).__name__}"
+            )
+        w = bytes(w)
+        if len(w) != BLENDSHAPE_COUNT:
+            raise ProtocolError(f"blendshapes.w is {len(w)} bytes long; exactly {BLENDSHAPE_COUNT} (one per ARKit blendshape) are accepted")
+        object.__setattr__(self, "w", w)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Blendshapes:
+        return cls(frame=_need(d, "frame", "blendshapes"), w=_need(d, "w", "blendshapes"))
+
+    def weights(self) -> tuple[float, ...]:
+        """The 52 weights in [0, 1] (``w[k] / 255``), ARKit's alphabetical order."""
+        return tuple(x / 255.0 for x in self.w)
+
+
 #: Message classes by wire type.
 MESSAGE_TYPES: dict[str, type[Message]] = {
-    c.TYPE: c for c in (Hello, Subscribe, Unsubscribe, Play, Error, Stats, End, Beliefs, Resync)
+    c.TYPE: c for c in (Hello, Subscribe, Unsubscribe, Play, Error, Stats, End, Beliefs, Resync, Blendshapes)
 }
 
 

@@ -49,6 +49,12 @@ def b64(data: bytes) -> str:
 # ---------------------------------------------------------------- Python side in the same shape as the node output
 
 
+def plain(message: M.Message) -> dict:
+    """A control message as JSON, as decoder_parity.mjs writes it: bin fields (blendshapes.w) as lists of byte values."""
+    return json.loads(json.dumps(message.to_dict(), default=lambda v: list(v) if isinstance(v, bytes) else None))
+
+
+
 def py_event(ev) -> dict:
     if isinstance(ev, Frame):
         return {
@@ -62,7 +68,7 @@ def py_event(ev) -> dict:
             "held": ev.held.tolist(),
         }
     if isinstance(ev, Control):
-        return {"kind": "control", "message": json.loads(json.dumps(ev.message.to_dict()))}
+        return {"kind": "control", "message": plain(ev.message)}
     if isinstance(ev, Loss):
         return {"kind": "loss", "expectedSeq": ev.expected_seq, "gotSeq": ev.got_seq, "messagesLost": ev.messages_lost}
     if isinstance(ev, Resynced):
@@ -318,6 +324,8 @@ def control_cases() -> list[bytes]:
         M.Beliefs(emotions={"fear": 0.7, "joy": 0.1}, frame=42, profiles={"fear P(1)": 0.6}, best="fear"),
         M.Resync(channel="lobby"),
         M.Resync(),
+        M.Blendshapes(frame=0, w=bytes(52)),
+        M.Blendshapes(frame=70000, w=bytes(5 * k for k in range(52))),  # 0, 5, ..., 255
     ]
     raw = [M.encode_message(m) for m in good]
     pk = lambda d: msgpack.packb(d, use_bin_type=True)  # noqa: E731
@@ -360,6 +368,22 @@ def control_cases() -> list[bytes]:
         pk({"type": "error", "code": "é" * 64, "message": "ünïcödé ✓"}),
         msgpack.packb({"type": "end", "reason": "x"}, use_single_float=True),
         pk({"type": "beliefs", "emotions": {"fear": 0.25}, "profiles": None, "best": None}),
+        # blendshapes (?format=arkit, SPEC.md §3.1): built as server/blendshapes.py does, then malformed
+        pk({"type": "blendshapes", "frame": 2**32, "w": bytes(range(52))}),
+        pk({"type": "blendshapes", "frame": 3, "w": bytes(52), "extra": "ignored"}),
+        pk({"type": "blendshapes", "frame": 3, "w": bytes(51)}),
+        pk({"type": "blendshapes", "frame": 3, "w": bytes(53)}),
+        pk({"type": "blendshapes", "frame": 3, "w": b""}),
+        pk({"type": "blendshapes", "frame": 3, "w": "x" * 52}),
+        pk({"type": "blendshapes", "frame": 3, "w": list(range(52))}),
+        pk({"type": "blendshapes", "frame": 3, "w": None}),
+        pk({"type": "blendshapes", "frame": 3}),
+        pk({"type": "blendshapes", "w": bytes(52)}),
+        pk({"type": "blendshapes", "frame": -1, "w": bytes(52)}),
+        pk({"type": "blendshapes", "frame": 1.0, "w": bytes(52)}),
+        pk({"type": "blendshapes", "frame": True, "w": bytes(52)}),
+        pk({"type": "blendshapes", "frame": "3", "w": bytes(52)}),
+        msgpack.packb({"type": "blendshapes", "frame": 3, "w": bytes(52)}, use_bin_type=False),  # w as a raw str
     ]
     return raw
 
@@ -370,7 +394,7 @@ def test_control_messages_decode_identically():
     errors = 0
     for i, (data, js) in enumerate(zip(cases, out)):
         try:
-            py = json.loads(json.dumps(M.decode_message(data).to_dict()))
+            py = plain(M.decode_message(data))
         except ProtocolError as exc:
             assert "error" in js, f"case {i}: Python refused ({exc}), JavaScript read {js.get('message')}"
             errors += 1
@@ -378,6 +402,24 @@ def test_control_messages_decode_identically():
         assert "message" in js, f"case {i}: JavaScript refused ({js['error']}), Python read {py}"
         assert js["message"] == py, f"case {i}"
     assert 15 < errors < len(cases) - 10
+
+
+def test_arkit_stream_decodes_identically():
+    """A ``?format=arkit`` stream: hello, then one blendshapes message a frame as server/blendshapes.py
+    writes them (a damaged one refused by both, the next read again), then end."""
+    from server.blendshapes import blendshapes_message
+
+    rng = np.random.default_rng(5)
+    hello = M.encode_message(M.Hello(channel="lobby"))
+    shapes = [blendshapes_message(n, bytes(rng.integers(0, 256, 52, dtype=np.uint8))) for n in range(30)]
+    shapes[11] = shapes[11][:-1]  # a byte short: the bin runs past the end of the message
+    stream = [hello, *shapes, M.encode_message(M.End(frames=30))]
+    js = run_node({"streams": [{"name": "arkit", "messages": [b64(m) for m in stream]}]})["streams"][0]["results"]
+    py = py_decode(stream)
+    counts = compare("arkit", py, js)
+    assert counts["errors"] == 1 and "error" in py[12]
+    assert py[1]["events"][0]["message"]["w"] == list(M.decode_message(shapes[0]).w)
+    assert counts["control"] == 1 + 29 + 1
 
 
 # ---------------------------------------------------------------- face model

@@ -5,8 +5,10 @@ import pytest
 
 from protocol.errors import ProtocolError
 from protocol.messages import (
+    BLENDSHAPE_COUNT,
     MESSAGE_TYPES,
     Beliefs,
+    Blendshapes,
     End,
     Error,
     Hello,
@@ -30,6 +32,7 @@ EXAMPLES = [
     End(reason="done", frames=120),
     Beliefs(emotions={"fear": 0.7, "joy": 0.0}, frame=12, profiles={"fear P(8)": 0.6}, best="fear"),
     Resync(channel="lobby"),
+    Blendshapes(frame=1234, w=bytes(range(0, 104, 2))),
 ]
 
 
@@ -89,3 +92,79 @@ def test_bad_messages_are_rejected_with_a_reason(obj, match):
 def test_bad_bytes(data, match):
     with pytest.raises(ProtocolError, match=match):
         decode_message(data)
+
+
+# ---------------------------------------------------------------- blendshapes (?format=arkit, SPEC.md §3.1)
+
+
+def test_blendshapes_message_carries_52_bytes_as_a_bin():
+    w = bytes(5 * k for k in range(52))
+    msg = Blendshapes(frame=7, w=bytearray(w))  # any bytes-like is taken, kept as bytes
+    assert msg.w == w and isinstance(msg.w, bytes)
+    data = encode_message(msg)
+    assert data[data.index(b"\xa1w") + 2 : data.index(b"\xa1w") + 4] == b"\xc4\x34"  # bin 8 of 52 bytes
+    back = decode_message(data)
+    assert back == msg and back.frame == 7
+    assert back.weights()[0] == 0.0 and back.weights()[-1] == 1.0 and len(back.weights()) == BLENDSHAPE_COUNT == 52
+
+
+def test_blendshapes_weights_match_the_arkit_bridge():
+    import numpy as np
+
+    from profiles.arkit import ARKIT_BLENDSHAPES, dequantize_weights, quantize_weights
+
+    assert len(ARKIT_BLENDSHAPES) == BLENDSHAPE_COUNT
+    w = np.linspace(0.0, 1.0, 52)
+    msg = decode_message(encode_message(Blendshapes(frame=0, w=quantize_weights(w))))
+    assert np.array_equal(np.array(msg.weights()), dequantize_weights(msg.w))
+    assert np.abs(np.array(msg.weights()) - w).max() <= 0.5 / 255 + 1e-12
+
+
+@pytest.mark.parametrize("frame", [0, 1, 127, 128, 255, 256, 65535, 65536, 2**32 - 1, 2**32])
+def test_the_servers_blendshapes_message_decodes(frame):
+    """server/blendshapes.py packs the map by hand: it must be what this class reads (and writes, byte for byte)."""
+    import numpy as np
+
+    from profiles.arkit import quantize_weights
+    from server.blendshapes import blendshapes_message, read_blendshapes
+
+    w = quantize_weights(np.random.default_rng(frame % 97).random(52))
+    data = blendshapes_message(frame, w)
+    msg = decode_message(data)
+    assert isinstance(msg, Blendshapes) and msg.frame == frame and msg.w == w
+    assert encode_message(msg) == data
+    # SPEC.md §3.1: 80 bytes plus the frame number's msgpack int: 1-5 bytes below 2^32 (5.4 years at 25 fps), then 9
+    assert len(data) == 80 + (1 if frame < 128 else 2 if frame < 256 else 3 if frame < 65536 else 5 if frame < 2**32 else 9)
+    f, weights = read_blendshapes(encode_message(msg))
+    assert f == frame and np.array_equal(weights, np.array(msg.weights()))
+
+
+@pytest.mark.parametrize(
+    "obj,match",
+    [
+        ({"type": "blendshapes", "frame": 1}, "needs a 'w' field"),
+        ({"type": "blendshapes", "w": bytes(52)}, "needs a 'frame' field"),
+        ({"type": "blendshapes", "frame": 1, "w": bytes(51)}, "51 bytes long; exactly 52"),
+        ({"type": "blendshapes", "frame": 1, "w": bytes(53)}, "53 bytes long; exactly 52"),
+        ({"type": "blendshapes", "frame": 1, "w": b""}, "0 bytes long"),
+        ({"type": "blendshapes", "frame": 1, "w": "a" * 52}, "w must be bytes .* got str"),
+        ({"type": "blendshapes", "frame": 1, "w": list(range(52))}, "w must be bytes .* got list"),
+        ({"type": "blendshapes", "frame": 1, "w": None}, "w must be bytes .* got NoneType"),
+        ({"type": "blendshapes", "frame": -1, "w": bytes(52)}, "frame = -1 is out of range"),
+        ({"type": "blendshapes", "frame": 1.0, "w": bytes(52)}, "frame must be an integer, got float"),
+        ({"type": "blendshapes", "frame": True, "w": bytes(52)}, "frame must be an integer, got bool"),
+        ({"type": "blendshapes", "frame": "1", "w": bytes(52)}, "frame must be an integer, got str"),
+    ],
+)
+def test_bad_blendshapes_are_rejected_with_a_reason(obj, match):
+    with pytest.raises(ProtocolError, match=match):
+        decode_message(msgpack.packb(obj, use_bin_type=True))
+
+
+def test_bad_blendshapes_are_refused_when_built_too():
+    with pytest.raises(ProtocolError, match="exactly 52"):
+        Blendshapes(frame=0, w=bytes(10))
+    with pytest.raises(ProtocolError, match="got list"):
+        Blendshapes(frame=0, w=[0] * 52)
+    with pytest.raises(ProtocolError, match="frame = -3"):
+        Blendshapes(frame=-3, w=bytes(52))

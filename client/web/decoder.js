@@ -12,6 +12,8 @@
 //
 // Events: {kind: "frame", index, time, values, mask, held, intra, mode}, {kind: "control", message},
 // {kind: "loss", expectedSeq, gotSeq, messagesLost}, {kind: "resynced", index, framesLost}.
+// A ?format=arkit stream carries {kind: "control", message: {type: "blendshapes", frame, w}} in place of
+// frames: w a Uint8Array(52), w[k] / 255 the weight of ARKit's k-th blendshape (alphabetical order).
 // receive() throws ProtocolError for a malformed or damaged message; the decoder then waits for the next
 // intra frame (as the Python one does) and can be called again.
 
@@ -239,6 +241,8 @@ export function encodeMsgpack(value) {
 export const PROTOCOL_VERSION = 2;
 export const SUPPORTED_VERSIONS = [2];
 export const MAX_CONTROL_BYTES = 1 << 16;
+/** Weights in a blendshapes message: ARKit's 52 blendshapes (profiles/arkit.py ARKIT_BLENDSHAPES order). */
+export const BLENDSHAPE_COUNT = 52;
 
 function typeName(v) {
   if (v === null || v === undefined) return "NoneType";
@@ -387,6 +391,20 @@ const MESSAGE_TYPES = {
   },
   resync(d) {
     return dropNull({ type: "resync", channel: checkStr(get(d, "channel", null), "resync", "channel", { optional: true }) });
+  },
+  blendshapes(d) {
+    // ?format=arkit (SPEC.md §3.1): w[k] = round(255 weight) of ARKit's 52 blendshapes, alphabetical order
+    const k = "blendshapes";
+    const frame = need(d, "frame", k);
+    const w = need(d, "w", k);
+    checkInt(frame, k, "frame", { lo: 0 });
+    if (!(w instanceof Uint8Array)) {
+      throw new ProtocolError(`${k}.w must be bytes (a msgpack bin of ${BLENDSHAPE_COUNT} weights, round(255 w) each), got ${typeName(w)}`);
+    }
+    if (w.length !== BLENDSHAPE_COUNT) {
+      throw new ProtocolError(`${k}.w is ${w.length} bytes long; exactly ${BLENDSHAPE_COUNT} (one per ARKit blendshape) are accepted`);
+    }
+    return { type: k, frame: Number(frame), w };
   },
 };
 

@@ -19,6 +19,7 @@ const b64 = (s) => new Uint8Array(Buffer.from(s, "base64"));
 const out = { quant_step: Array.from(QUANT_STEP) };
 
 function event(ev, dec) {
+  if (ev.kind === "control") return { kind: "control", message: plain(ev.message) };
   if (ev.kind !== "frame") return ev;
   const steps = dec.steps;
   return {
@@ -33,6 +34,9 @@ function event(ev, dec) {
     q: Array.from(ev.held, (v, j) => Math.round(v / steps[j])),
   };
 }
+
+// A control message as JSON: bin fields (Uint8Array, e.g. blendshapes.w) as lists of byte values.
+const plain = (msg) => JSON.parse(JSON.stringify(msg, (_, v) => (v instanceof Uint8Array ? Array.from(v) : v)));
 
 if (job.streams) {
   out.streams = job.streams.map((s) => {
@@ -52,7 +56,7 @@ if (job.streams) {
 if (job.msgpack) {
   out.msgpack = job.msgpack.map((m) => {
     try {
-      return { message: decodeMessage(b64(m)) };
+      return { message: plain(decodeMessage(b64(m))) };
     } catch (exc) {
       if (exc.name !== "ProtocolError") throw exc;
       return { error: exc.message };
