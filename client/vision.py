@@ -532,15 +532,18 @@ def analyze_image(
     photograph of the same person is the neutral face (``"mode": "neutral-image"``).
     Raises :class:`NoFaceError` when an image has no face.
     """
+    # read the inputs first: a bad path should not wait for the model to load
+    img = image if isinstance(image, np.ndarray) else load_image(image)
+    nimg = None
+    if neutral_image is not None:
+        nimg = neutral_image if isinstance(neutral_image, np.ndarray) else load_image(neutral_image)
     own = detector is None
     det = Detector(model) if own else detector
     try:
-        img = image if isinstance(image, np.ndarray) else load_image(image)
         found = det.detect(img)
         if found is None:
             raise NoFaceError("no face found in the image: MediaPipe's FaceLandmarker needs one face, frontal or near it, at least about 100 pixels across")
-        if neutral_image is not None:
-            nimg = neutral_image if isinstance(neutral_image, np.ndarray) else load_image(neutral_image)
+        if nimg is not None:
             neutral = det.detect(nimg)
             if neutral is None:
                 raise NoFaceError("no face found in the neutral image")
