@@ -119,7 +119,7 @@ class FrameEvent:
 
 @dataclass(frozen=True)
 class ControlEvent:
-    """A control message of the channel (hello, beliefs, stats, end, error)."""
+    """A control message of the channel (hello, beliefs, stats, end, error; blendshapes on a ?format=arkit stream)."""
 
     message: msgs.Message
     received: float
