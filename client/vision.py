@@ -650,19 +650,18 @@ def add_arguments(parser) -> None:
 
 
 def analyze_media_cli(args) -> dict | None:
-    """Run ``emoface analyze --image/--video``; None when neither was given. Bad input raises UsageError (exit 2)."""
-    from server.cli import UsageError
+    """Run ``emoface analyze --image/--video``; None when neither was given.
 
+    Bad input raises :class:`VisionError` (or :class:`VisionUnavailable` without the extra); the CLI shell
+    (``server/cli/analyze.py``) turns both into its usage error, exit status 2.
+    """
     image, video = getattr(args, "image", None), getattr(args, "video", None)
     if image is None and video is None:
         return None
     if image is not None and video is not None:
-        raise UsageError("give --image or --video, not both")
-    try:
-        if image is not None:
-            return analyze_image(image, neutral_image=getattr(args, "neutral_image", None), model=getattr(args, "model", None),
-                                 intermediate=bool(getattr(args, "intermediate", False)))
-        return analyze_video(video, neutral_frame=int(getattr(args, "neutral_frame", 0) or 0), model=getattr(args, "model", None),
+        raise VisionError("give --image or --video, not both")
+    if image is not None:
+        return analyze_image(image, neutral_image=getattr(args, "neutral_image", None), model=getattr(args, "model", None),
                              intermediate=bool(getattr(args, "intermediate", False)))
-    except (VisionError, VisionUnavailable) as exc:
-        raise UsageError(str(exc)) from None
+    return analyze_video(video, neutral_frame=int(getattr(args, "neutral_frame", 0) or 0), model=getattr(args, "model", None),
+                         intermediate=bool(getattr(args, "intermediate", False)))

@@ -216,17 +216,15 @@ def test_a_faceless_neutral_frame_is_named(video, detector):
 
 
 def test_cli_glue_refuses_bad_input(tmp_path):
-    from server.cli import UsageError
-
     parser = argparse.ArgumentParser()
     vision.add_arguments(parser)
     assert vision.analyze_media_cli(parser.parse_args([])) is None
-    with pytest.raises(UsageError, match="not both"):
+    with pytest.raises(vision.VisionError, match="not both"):
         vision.analyze_media_cli(parser.parse_args(["--image", "a.png", "--video", "b.mp4"]))
     (tmp_path / "x.png").write_text("no")
-    with pytest.raises(UsageError, match="not an image"):
+    with pytest.raises(vision.VisionError, match="not an image"):
         vision.analyze_media_cli(parser.parse_args(["--image", str(tmp_path / "x.png")]))
-    with pytest.raises(UsageError, match="does not exist"):
+    with pytest.raises(vision.VisionError, match="does not exist"):
         vision.analyze_media_cli(parser.parse_args(["--video", str(tmp_path / "none.mp4")]))
 
 
@@ -294,3 +292,13 @@ def test_post_image_analyses_the_astronaut(server, astronaut):
     assert body["confidence"] == "low" and body["mode"] == "mean-neutral"
     assert body["frames"][0]["blendshapes"]["mouthSmileLeft"] > 0.5 and set(body["frames"][0]["beliefs"]) >= {"joy", "neutral"}
     assert body["frames"][0]["emotion"] == "joy" and body["neutral_error"]["IRISD"] > 0
+
+
+def test_cli_bad_media_exits_2_with_the_reason(tmp_path):
+    import subprocess
+    import sys
+
+    for args, reason in ((["--image", str(tmp_path / "none.png")], "cannot read image"),
+                         (["--image", "a.png", "--video", "b.mp4"], "not both")):
+        r = subprocess.run([sys.executable, "-m", "server.cli", "analyze", *args], capture_output=True, text=True, timeout=120)
+        assert r.returncode == 2 and reason in r.stderr, (args, r.returncode, r.stderr[-300:])

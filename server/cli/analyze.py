@@ -112,7 +112,10 @@ def run(args: argparse.Namespace) -> int:
     if getattr(args, "image", None) is not None or getattr(args, "video", None) is not None:
         from client import vision
 
-        out = vision.analyze_media_cli(args)
+        try:
+            out = vision.analyze_media_cli(args)
+        except (vision.VisionError, vision.VisionUnavailable) as exc:
+            raise UsageError(str(exc)) from None
         if out is not None:
             print_json(out)
             return 0
