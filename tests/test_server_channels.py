@@ -271,7 +271,10 @@ def test_subscriber_and_channel_limits(srv):
                 refused = (exc.rcvd.code, exc.rcvd.reason)
                 break
         assert refused is not None and refused[0] == 1013 and "EMOFACE_MAX_CHANNELS" in refused[1]
-        assert len(srv.get("/channels").json()["channels"]) == 14
+        listed = srv.get("/channels").json()["channels"]
+        held = [f"lim{k}" for k in range(i)]  # the channels this test holds subscribers on are never reaped
+        names = [c["channel"] if isinstance(c, dict) else c for c in listed]
+        assert set(held) <= set(names) and len(names) <= 14  # idle ones from earlier tests may be reaped meanwhile
         r = srv.post("/channels/onemore/play", json={"word": "sad"}, headers=AUTH)
         assert r.status_code == 429 and r.json()["limit"] == "channels"
     deadline = time.monotonic() + 10
