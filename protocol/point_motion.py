@@ -100,8 +100,16 @@ def motion_matrix(points: Sequence[str], fapu: FAPU, dim: int = 3) -> tuple[np.n
     when FAP u is present (the outer-corner rule). With y pointing down (image
     coordinates), negate the y column of ``A``.
     """
+    A, _, U = _terms(points, fapu, dim)
+    return A, U
+
+
+def _terms(points: Sequence[str], fapu: FAPU, dim: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(A, B, U)``: the unconditional terms ``A``, the gated ("unless") terms ``B``, both (68, P, dim),
+    and ``U`` (68, 68) with ``U[u-1, j-1] = 1`` where FAP j's gated term is dropped when FAP u is present."""
     index = {p: i for i, p in enumerate(points)}
     A = np.zeros((68, len(points), dim))
+    B = np.zeros_like(A)
     U = np.zeros((68, 68))
     for c in CONTRIBUTIONS:
         i = index.get(c.point)
@@ -110,8 +118,9 @@ def motion_matrix(points: Sequence[str], fapu: FAPU, dim: int = 3) -> tuple[np.n
         if c.unless is None:
             A[c.fap - 1, i, c.axis] += c.sign * fapu[fap(c.fap).unit]
         else:
+            B[c.fap - 1, i, c.axis] += c.sign * fapu[fap(c.fap).unit]
             U[c.unless - 1, c.fap - 1] = 1
-    return A, U
+    return A, B, U
 
 
 def displacements(
@@ -138,15 +147,10 @@ def displacements(
     single = v.ndim == 1
     v = np.atleast_2d(v)
     m = (v != 0) if mask is None else np.atleast_2d(np.asarray(mask, dtype=bool))
-    A, U = motion_matrix(points, fapu, dim)
+    A, B, U = _terms(points, fapu, dim)
     out = np.einsum("fj,jpd->fpd", v, A)
-    # terms dropped where their "unless" FAP is present: add them back only where it is absent
-    dep = np.flatnonzero(U.any(axis=0))
-    if dep.size:
-        B = np.zeros_like(A)
-        for c in CONTRIBUTIONS:
-            if c.unless is not None and c.point in points and c.axis < dim:
-                B[c.fap - 1, list(points).index(c.point), c.axis] += c.sign * fapu[fap(c.fap).unit]
+    # gated terms apply only in frames that do not carry their "unless" FAP
+    if B.any():
         gate = ~(m.astype(float) @ U).astype(bool)  # (frames, 68): term of FAP j applies
         out += np.einsum("fj,jpd->fpd", v * gate, B)
     return out[0] if single else out
