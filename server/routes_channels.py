@@ -17,6 +17,7 @@ import numpy as np
 from fastapi import APIRouter, Request, WebSocket
 from pydantic import BaseModel, Field, model_validator
 
+from profiles.values import values_json
 from server import direct, security, wire
 from server.channels import Subscriber
 from server.errors import (
@@ -73,7 +74,7 @@ def play_command(service, req: PlayRequest) -> dict[str, Any]:
     """Synthesise in the receiving process; the command carries the values (any process can play it)."""
     if req.word is not None:
         result = synthesize_word(service, req.word, req.profile, req.intensity, req.seed)
-        values = {f"F{j}": float(v) for j, v in result.values.items()}
+        values = values_json(result.values)
         what = {"word": result.word.word, "profile": result.profile.name, "method": result.profile.method}
     else:
         from profiles.profile import EMOTIONS
@@ -88,7 +89,7 @@ def play_command(service, req: PlayRequest) -> dict[str, Any]:
             raw = fap_values(prof, req.intensity, seed=req.seed)
         except (KeyError, ValueError) as exc:
             raise ApiError(404 if isinstance(exc, KeyError) else 422, "unknown_profile", str(exc).strip("'\""), accepted="GET /profiles") from None
-        values = {f"F{j}": float(v) for j, v in raw.items()}
+        values = values_json(raw)
         what = {"emotion": emotion, "profile": prof.name, "method": "archetypal"}
     return {
         **what,
@@ -397,7 +398,7 @@ async def _render_profile(p: _Producer, last: dict, beliefs: dict[str, float]) -
         prof = _profiles_by_label().get(label)
         if prof is None:  # a label of profiles this server does not hold (never with the default set)
             return None
-        values = {f"F{j}": float(v) for j, v in fap_values(prof).items()}
+        values = values_json(fap_values(prof))
     if label != p.rendered:
         p.rendered = label
         play = {

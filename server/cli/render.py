@@ -72,6 +72,7 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from client import render
+    from profiles.values import values_json
     from server.cli import UsageError
 
     fmt = _format(args)
@@ -109,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
             info.update(width=image.width, height=image.height, frames=len(items), word=None)
         elif args.word:
             result = _values(args.word, args)
-            info["values"] = {f"F{j}": v for j, v in result.values.items()}
+            info["values"] = values_json(result.values)
             if still:
                 v = _array(result.values)
                 data = render.render_png(v, size=size) if fmt == "png" else render.render_svg(v, size=size, title=args.word).encode()
