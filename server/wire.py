@@ -9,10 +9,10 @@ header's layout belongs to the protocol package: these go through its helpers
 
 from __future__ import annotations
 
-import functools
 from typing import Any
 
 from protocol.codec import frame_header, is_frame_message, is_intra_message
+from protocol.messages import MESSAGE_TYPES, encode_message
 from protocol.messages import is_control as _is_control
 
 is_frame = is_frame_message  #: a frame message (first byte 0x00-0x7f)
@@ -50,15 +50,6 @@ def seq(message: bytes) -> int:
     return frame_header(message).seq
 
 
-@functools.cache
-def _classes() -> dict[str, type]:
-    from protocol import messages
-
-    return {cls.TYPE: cls for cls in vars(messages).values() if isinstance(cls, type) and isinstance(getattr(cls, "TYPE", None), str)}
-
-
 def control(kind: str, **fields: Any) -> bytes:
     """Encode a control message of protocol.messages by its TYPE ("end", "stats", "error", "beliefs", ...)."""
-    from protocol.messages import encode_message
-
-    return encode_message(_classes()[kind](**fields))
+    return encode_message(MESSAGE_TYPES[kind](**fields))
