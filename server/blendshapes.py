@@ -21,25 +21,26 @@ from __future__ import annotations
 
 import logging
 
-import msgpack
 import numpy as np
+
+from protocol.messages import Blendshapes, decode_message, encode_message
 
 log = logging.getLogger("emoface.blendshapes")
 
 
 def blendshapes_message(frame: int, w: bytes) -> bytes:
-    """The control message (its first bytes are :data:`server.wire.BLENDSHAPES_PREFIX`)."""
-    return msgpack.packb({"type": "blendshapes", "frame": int(frame), "w": bytes(w)}, use_bin_type=True)
+    """The control message, :class:`protocol.messages.Blendshapes` (its first bytes are :data:`server.wire.BLENDSHAPES_PREFIX`)."""
+    return encode_message(Blendshapes(frame=int(frame), w=bytes(w)))
 
 
 def read_blendshapes(message: bytes) -> tuple[int, np.ndarray]:
     """(frame, weights (52,) in [0, 1]) of a ``blendshapes`` message (for clients and tests)."""
     from profiles.arkit import dequantize_weights
 
-    obj = msgpack.unpackb(message, raw=False)
-    if not isinstance(obj, dict) or obj.get("type") != "blendshapes":
-        raise ValueError("not a blendshapes message")
-    return int(obj["frame"]), dequantize_weights(obj["w"])
+    msg = decode_message(message)
+    if not isinstance(msg, Blendshapes):
+        raise ValueError(f"not a blendshapes message but {msg.TYPE!r}")
+    return msg.frame, dequantize_weights(msg.w)
 
 
 class BlendshapeStream:
